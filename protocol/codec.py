@@ -1,0 +1,181 @@
+"""Encode typed messages into 41-byte frames and decode frames back.
+
+Frame layout (little-endian, packed)::
+
+    offset 0    1 byte   type
+    offset 1    4 bytes  crc   (CRC-32/MPEG-2 of all 41 bytes with this field zeroed)
+    offset 5   36 bytes  body  (a union chosen by type; unused bytes are zero)
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from typing import Any
+
+from .crc import crc32_mpeg2
+from .errors import CrcError, FrameLengthError, UnknownTypeError
+from .messages import (
+    ConfigLed,
+    ConfigPid,
+    ConfigRobot,
+    EmergencyBegin,
+    EmergencyEnd,
+    Message,
+    MessageType,
+    ModeChangeConfig,
+    ModeChangeRun,
+    PidConstants,
+    Response,
+    Result,
+    RunGetStatus,
+    RunSetVelocity,
+)
+
+FRAME_SIZE = 41
+HEADER_SIZE = 5
+BODY_SIZE = 36
+CRC_SKIP = 0xFFFFFFFF
+"""A crc field of 0xFFFFFFFF makes the firmware skip the check (the original ROS node's habit)."""
+
+_HEADER = struct.Struct("<BI")
+_BODY_FORMATS: dict[MessageType, struct.Struct] = {
+    MessageType.Config_Robot: struct.Struct("<fffII"),
+    MessageType.Config_PID: struct.Struct("<9f"),
+    MessageType.Config_LED: struct.Struct("<fffI"),
+    MessageType.Run_SetVelocity: struct.Struct("<ff"),
+    MessageType.Response: struct.Struct("<ii6fHB"),
+    MessageType.None_: struct.Struct("<ii6fHB"),
+}
+_EMPTY: dict[MessageType, type] = {
+    MessageType.ModeChange_Config: ModeChangeConfig,
+    MessageType.ModeChange_Run: ModeChangeRun,
+    MessageType.Run_GetStatus: RunGetStatus,
+    MessageType.Emergency_Begin: EmergencyBegin,
+    MessageType.Emergency_End: EmergencyEnd,
+}
+_ZERO_BODY = bytes(BODY_SIZE)
+
+
+def _body_values(message: Message) -> tuple[Any, ...]:
+    """The body fields of message, in wire order."""
+    if isinstance(message, ConfigRobot):
+        return (
+            message.baseline,
+            message.wheel_circumference_left,
+            message.wheel_circumference_right,
+            message.ticks_per_revolution_left,
+            message.ticks_per_revolution_right,
+        )
+    if isinstance(message, ConfigPid):
+        return tuple(
+            getattr(pid, gain)
+            for pid in (message.left, message.right, message.cross)
+            for gain in ("proportional", "integral", "derivative")
+        )
+    if isinstance(message, ConfigLed):
+        return (
+            message.voltage_red,
+            message.voltage_orange,
+            message.voltage_hysteresis,
+            message.update_period,
+        )
+    if isinstance(message, RunSetVelocity):
+        return (message.linear, message.angular)
+    if isinstance(message, Response):
+        return (
+            message.ticks_left,
+            message.ticks_right,
+            message.position_x,
+            message.position_y,
+            message.orientation_x,
+            message.orientation_y,
+            message.velocity_linear,
+            message.velocity_angular,
+            message.delta_millis,
+            int(message.result),
+        )
+    return ()
+
+
+def encode_body(message: Message) -> bytes:
+    """The 36-byte body of message; ValueError if a field does not fit its wire type."""
+    fmt = _BODY_FORMATS.get(message.type)
+    if fmt is None:
+        return _ZERO_BODY
+    try:
+        packed = fmt.pack(*_body_values(message))
+    except (struct.error, OverflowError) as exc:
+        raise ValueError(f"{type(message).__name__}: a field does not fit the wire: {exc}") from exc
+    return packed + bytes(BODY_SIZE - len(packed))
+
+
+def frame_crc(frame: bytes) -> int:
+    """CRC of a 41-byte frame computed with its crc field taken as zero."""
+    return crc32_mpeg2(frame[:1] + b"\0\0\0\0" + frame[HEADER_SIZE:FRAME_SIZE])
+
+
+def encode(message: Message, *, crc: bool = True) -> bytes:
+    """Return the 41-byte frame; crc=False writes 0xFFFFFFFF (the firmware skips the check)."""
+    body = encode_body(message)
+    unsigned = bytes((int(message.type), 0, 0, 0, 0)) + body
+    value = crc32_mpeg2(unsigned) if crc else CRC_SKIP
+    return unsigned[:1] + value.to_bytes(4, "little") + body
+
+
+def crc_field(frame: bytes) -> int:
+    """The crc the frame carries."""
+    return int.from_bytes(frame[1:5], "little")
+
+
+def crc_ok(frame: bytes) -> bool:
+    """True if the frame's crc field matches its contents."""
+    return len(frame) == FRAME_SIZE and crc_field(frame) == frame_crc(frame)
+
+
+def decode(frame: bytes, *, verify_crc: bool = True) -> Message:
+    """Decode one 41-byte frame into its message; ProtocolError subclasses on bad frames."""
+    if len(frame) != FRAME_SIZE:
+        raise FrameLengthError(f"a frame is {FRAME_SIZE} bytes, got {len(frame)}")
+    frame = bytes(frame)
+    if verify_crc:
+        received, computed = crc_field(frame), frame_crc(frame)
+        if received != computed:
+            raise CrcError(received, computed)
+    type_id = frame[0]
+    try:
+        kind = MessageType(type_id)
+    except ValueError:
+        raise UnknownTypeError(type_id) from None
+    return decode_body(kind, frame[HEADER_SIZE:])
+
+
+def decode_body(kind: MessageType, body: bytes) -> Message:
+    """Build the message of type kind from its 36-byte body."""
+    if kind in _EMPTY:
+        return _EMPTY[kind]()  # type: ignore[no-any-return]
+    fmt = _BODY_FORMATS[kind]
+    values = fmt.unpack_from(body)
+    if kind is MessageType.Config_Robot:
+        return ConfigRobot(*values)
+    if kind is MessageType.Config_PID:
+        left, right, cross = (PidConstants(*values[i : i + 3]) for i in (0, 3, 6))
+        return ConfigPid(left, right, cross)
+    if kind is MessageType.Config_LED:
+        return ConfigLed(*values)
+    if kind is MessageType.Run_SetVelocity:
+        return RunSetVelocity(*values)
+    *fields, result_id = values
+    result: Result | int
+    try:
+        result = Result(result_id)
+    except ValueError:
+        result = result_id
+    return Response(*fields, result=result, type=kind)
+
+
+def all_finite(message: Message) -> bool:
+    """True if every float field of message is finite (no NaN or infinity)."""
+    return all(
+        math.isfinite(value) for value in _body_values(message) if isinstance(value, float)
+    )

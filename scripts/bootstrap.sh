@@ -1,0 +1,19 @@
+# Sourced by demo.sh and test.sh: make .venv and install the project into it when needed.
+# Usage: source scripts/bootstrap.sh [extra]   (extra: "test" adds the test dependencies)
+set -euo pipefail
+_extra="${1:-}"
+_python="${PYTHON:-python3}"
+if [ ! -x .venv/bin/python ]; then
+    echo "bootstrap: creating .venv" >&2
+    "$_python" -m venv .venv
+fi
+_spec="."
+[ -n "$_extra" ] && _spec=".[$_extra]"
+_stamp=".venv/.installed-${_extra:-runtime}"
+_hash=$(sha256sum pyproject.toml | cut -d' ' -f1)
+if [ ! -f "$_stamp" ] || [ "$(cat "$_stamp")" != "$_hash" ]; then
+    echo "bootstrap: installing $_spec into .venv" >&2
+    .venv/bin/python -m pip install -q --disable-pip-version-check --upgrade pip >&2
+    .venv/bin/python -m pip install -q --disable-pip-version-check -e "$_spec" >&2
+    echo "$_hash" > "$_stamp"
+fi
