@@ -13,7 +13,7 @@ class CrcError(ProtocolError):
     """A frame's CRC field does not match the CRC of its contents."""
 
     def __init__(self, received: int, computed: int) -> None:
-        super().__init__(f"CRC mismatch: frame says 0x{received:08X}, contents give 0x{computed:08X}")
+        super().__init__(f"CRC mismatch: frame 0x{received:08X}, contents 0x{computed:08X}")
         self.received = received
         self.computed = computed
 
