@@ -153,7 +153,7 @@ def decode(frame: bytes, *, verify_crc: bool = True) -> Message:
 def decode_body(kind: MessageType, body: bytes) -> Message:
     """Build the message of type kind from its 36-byte body."""
     if kind in _EMPTY:
-        return _EMPTY[kind]()  # type: ignore[no-any-return]
+        return _EMPTY[kind]()
     fmt = _BODY_FORMATS[kind]
     values = fmt.unpack_from(body)
     if kind is MessageType.Config_Robot:
@@ -165,13 +165,13 @@ def decode_body(kind: MessageType, body: bytes) -> Message:
         return ConfigLed(*values)
     if kind is MessageType.Run_SetVelocity:
         return RunSetVelocity(*values)
-    *fields, result_id = values
     result: Result | int
     try:
-        result = Result(result_id)
+        result = Result(values[9])
     except ValueError:
-        result = result_id
-    return Response(*fields, result=result, type=kind)
+        result = values[9]
+    ticks_left, ticks_right, px, py, ox, oy, v_lin, v_ang, delta = values[:9]
+    return Response(ticks_left, ticks_right, px, py, ox, oy, v_lin, v_ang, delta, result, kind)
 
 
 def all_finite(message: Message) -> bool:
