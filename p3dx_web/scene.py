@@ -1,0 +1,260 @@
+"""The viser 3D scene: a Pioneer-3DX following the odometry pose, its trail, view-only controls.
+
+Nothing here can move the robot: viser's websocket has no authentication, so its GUI only
+changes what is shown (clear trail, follow robot, show/hide layers).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+import viser
+
+from protocol.geometry import yaw_quaternion
+
+from .trail import PoseTrail
+
+# Pioneer-3DX, REP-103 (x forward, y left, z up); the frame origin is the axle midpoint.
+BODY_SIZE = (0.455, 0.381, 0.237)
+BODY_CLEARANCE = 0.03
+WHEEL_DIAMETER = 0.195
+WHEEL_WIDTH = 0.045
+CASTER_RADIUS = 0.03
+
+ODOMETRY_COLOURS = {"body": (40, 90, 200), "wheel": (35, 35, 35), "heading": (255, 140, 0)}
+TRUTH_COLOURS = {"body": (230, 60, 60), "wheel": (120, 30, 30), "heading": (230, 60, 60)}
+ODOMETRY_TRAIL_COLOUR = (30, 120, 255)
+TRUTH_TRAIL_COLOUR = (230, 60, 60)
+TRUTH_OPACITY = 0.35
+
+
+def add_robot_model(
+    server: viser.ViserServer, name: str, colours: dict[str, tuple[int, int, int]],
+    opacity: float | None = None,
+) -> viser.FrameHandle:
+    """Body, two wheels, a caster and a heading arrow under one frame; move the frame only."""
+    scene = server.scene
+    frame = scene.add_frame(name, show_axes=False)
+    length, width, height = BODY_SIZE
+    scene.add_box(f"{name}/body", color=colours["body"], dimensions=BODY_SIZE, opacity=opacity,
+                  position=(0.0, 0.0, BODY_CLEARANCE + height / 2.0))
+    wheel_axis_y = (math.cos(math.pi / 4.0), math.sin(math.pi / 4.0), 0.0, 0.0)  # z → −y
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        scene.add_cylinder(f"{name}/wheel_{side}", radius=WHEEL_DIAMETER / 2.0,
+                           height=WHEEL_WIDTH, color=colours["wheel"], opacity=opacity,
+                           wxyz=wheel_axis_y,
+                           position=(0.0, sign * (width + WHEEL_WIDTH) / 2.0,
+                                     WHEEL_DIAMETER / 2.0))
+    scene.add_icosphere(f"{name}/caster", radius=CASTER_RADIUS, color=colours["wheel"],
+                        opacity=opacity, position=(-0.4 * length, 0.0, CASTER_RADIUS))
+    top = BODY_CLEARANCE + height + 0.01
+    scene.add_arrows(f"{name}/heading", np.array([[[0.0, 0.0, top], [0.75 * length, 0.0, top]]]),
+                     colours["heading"], shaft_radius=0.015, head_radius=0.04, head_length=0.08)
+    return frame
+
+
+class TrailView:
+    """A `PoseTrail` mirrored into viser: one line-segment node per chunk under `name`."""
+
+    def __init__(self, server: viser.ViserServer, name: str, colour: tuple[int, int, int],
+                 trail: PoseTrail, *, z: float, thickness: float) -> None:
+        self.server = server
+        self.name = name
+        self.colour = colour
+        self.trail = trail
+        self.z = z
+        self.thickness = thickness
+        self.root = server.scene.add_frame(name, show_axes=False)
+        self.chunk_handles: dict[int, viser.LineSegmentsHandle] = {}
+
+    def sync(self) -> None:
+        """Send changed chunks (re-adding a name replaces it) and delete removed ones."""
+        changes = self.trail.take_changes()
+        for chunk_id in changes.removed:
+            handle = self.chunk_handles.pop(chunk_id, None)
+            if handle is not None:
+                handle.remove()
+        for chunk_id in changes.updated:
+            segments = self.trail.chunk_segments(chunk_id, self.z)
+            if len(segments) == 0:
+                continue
+            self.chunk_handles[chunk_id] = self.server.scene.add_line_segments(
+                f"{self.name}/chunk_{chunk_id:06d}", segments, self.colour,
+                thickness=self.thickness)
+
+
+class _TrackedPose:
+    """One robot drawn in the scene (odometry or ground truth), with its throttling state."""
+
+    def __init__(self, frame: viser.FrameHandle, trail_view: TrailView) -> None:
+        self.frame = frame
+        self.trail_view = trail_view
+        self.pose: tuple[float, float, float] | None = None
+        self.frame_dirty = False
+        self.trail_dirty = False
+        self.frame_sent_at = -math.inf
+        self.trail_sent_at = -math.inf
+
+
+class RobotScene:
+    """The robot, its trail and (demo mode) the emulator's ground truth in a viser server.
+
+    `update_pose` is cheap: it stores the pose and offers it to the trail; the robot frame is
+    sent at most `max_frame_rate` times a second and the newest trail chunk at most
+    `max_trail_rate` times; `flush()` sends whatever is pending now.
+    """
+
+    def __init__(self, server: viser.ViserServer, *, show_truth: bool,
+                 max_frame_rate: float = 30.0, max_trail_rate: float = 10.0,
+                 trail_factory: Callable[[], PoseTrail] = PoseTrail,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not (max_frame_rate > 0.0 and max_trail_rate > 0.0):
+            raise ValueError(f"rates must be positive, got {max_frame_rate}, {max_trail_rate}")
+        self.server = server
+        self.show_truth = show_truth
+        self._frame_period = 1.0 / max_frame_rate
+        self._trail_period = 1.0 / max_trail_rate
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._trail_visible = True
+        self._truth_visible = True
+        scene = server.scene
+        scene.set_up_direction("+z")
+        server.initial_camera.position = (-2.5, -2.5, 2.0)
+        server.initial_camera.look_at = (0.0, 0.0, 0.0)
+        scene.add_grid("/ground", width=20.0, height=20.0, plane="xy", cell_size=0.25,
+                       section_size=1.0, infinite_grid=True)
+        self.odometry = _TrackedPose(
+            add_robot_model(server, "/odometry/robot", ODOMETRY_COLOURS),
+            TrailView(server, "/odometry/trail", ODOMETRY_TRAIL_COLOUR, trail_factory(),
+                      z=0.004, thickness=0.015))
+        self.truth: _TrackedPose | None = None
+        if show_truth:
+            self.truth = _TrackedPose(
+                add_robot_model(server, "/truth/robot", TRUTH_COLOURS, TRUTH_OPACITY),
+                TrailView(server, "/truth/trail", TRUTH_TRAIL_COLOUR, trail_factory(),
+                          z=0.003, thickness=0.01))
+        self._add_gui()
+
+    def _add_gui(self) -> None:
+        """View-only controls: nothing here reaches the robot."""
+        gui = self.server.gui
+        with gui.add_folder("View"):
+            clear = gui.add_button("Clear trail", hint="Forget the drawn trail(s)")
+            self.follow_checkbox = gui.add_checkbox("Follow robot", False,
+                                                    hint="Keep the camera on the robot")
+            trail_box = gui.add_checkbox("Show trail", True)
+            truth_box = (gui.add_checkbox("Show ground truth", True,
+                                          hint="The emulator's true pose (demo only)")
+                         if self.truth is not None else None)
+        clear.on_click(lambda _event: self.clear_trail())
+        trail_box.on_update(lambda _event: self.set_trail_visible(trail_box.value))
+        if truth_box is not None:
+            truth_box.on_update(lambda _event: self.set_truth_visible(truth_box.value))
+
+    @property
+    def trail(self) -> PoseTrail:
+        """The odometry trail (pure data)."""
+        return self.odometry.trail_view.trail
+
+    @property
+    def follow_robot(self) -> bool:
+        """Whether clients' cameras track the odometry robot."""
+        return bool(self.follow_checkbox.value)
+
+    @follow_robot.setter
+    def follow_robot(self, follow: bool) -> None:
+        self.follow_checkbox.value = follow  # type: ignore[misc]  # mypy: asymmetric property
+
+    def update_pose(self, x: float, y: float, theta: float) -> None:
+        """New odometry pose (m, m, rad); ValueError (and no change) if not finite."""
+        self._update(self.odometry, x, y, theta)
+
+    def update_truth(self, x: float, y: float, theta: float) -> None:
+        """New ground-truth pose from the emulator; ignored unless built with show_truth."""
+        if self.truth is None:
+            _check_finite(x, y, theta)
+            return
+        self._update(self.truth, x, y, theta)
+
+    def _update(self, tracked: _TrackedPose, x: float, y: float, theta: float) -> None:
+        _check_finite(x, y, theta)
+        with self._lock:
+            tracked.pose = (x, y, theta)
+            tracked.frame_dirty = True
+            if tracked.trail_view.trail.add(x, y, theta):
+                tracked.trail_dirty = True
+            self._send_due(tracked, self._clock(), force=False)
+
+    def _send_due(self, tracked: _TrackedPose, now: float, *, force: bool) -> None:
+        """Send the frame and trail if they changed and their period has passed (or forced)."""
+        if tracked.frame_dirty and (force or now - tracked.frame_sent_at >= self._frame_period):
+            assert tracked.pose is not None
+            x, y, theta = tracked.pose
+            _, _, qz, qw = yaw_quaternion(theta)
+            with self.server.atomic():
+                tracked.frame.position = (x, y, 0.0)
+                tracked.frame.wxyz = (qw, 0.0, 0.0, qz)
+            tracked.frame_dirty = False
+            tracked.frame_sent_at = now
+            if tracked is self.odometry and self.follow_checkbox.value:
+                self._move_cameras_to(x, y)
+        if tracked.trail_dirty and (force or now - tracked.trail_sent_at >= self._trail_period):
+            tracked.trail_view.sync()
+            tracked.trail_dirty = False
+            tracked.trail_sent_at = now
+
+    def _move_cameras_to(self, x: float, y: float) -> None:
+        """Shift each client's camera so it looks at the robot, keeping its angle and distance."""
+        for client in self.server.get_clients().values():
+            camera = client.camera
+            try:
+                offset = np.array((x, y, 0.0)) - camera.look_at
+                camera.position = camera.position + offset
+            except AssertionError:
+                continue  # this client has not reported its camera yet
+
+    def flush(self) -> None:
+        """Send any pending robot pose and trail change now, ignoring the rate limits."""
+        with self._lock:
+            now = self._clock()
+            for tracked in self._tracked():
+                self._send_due(tracked, now, force=True)
+
+    def clear_trail(self) -> None:
+        """Forget the odometry (and ground-truth) trail; the robots stay where they are."""
+        with self._lock:
+            for tracked in self._tracked():
+                tracked.trail_view.trail.clear()
+                tracked.trail_view.sync()
+                tracked.trail_dirty = False
+
+    def set_trail_visible(self, visible: bool) -> None:
+        """Show or hide the trails (view only)."""
+        with self._lock:
+            self._trail_visible = visible
+            self._apply_visibility()
+
+    def set_truth_visible(self, visible: bool) -> None:
+        """Show or hide the ground-truth robot and its trail (view only)."""
+        with self._lock:
+            self._truth_visible = visible
+            self._apply_visibility()
+
+    def _apply_visibility(self) -> None:
+        self.odometry.trail_view.root.visible = self._trail_visible
+        if self.truth is not None:
+            self.truth.frame.visible = self._truth_visible
+            self.truth.trail_view.root.visible = self._trail_visible and self._truth_visible
+
+    def _tracked(self) -> list[_TrackedPose]:
+        return [self.odometry] if self.truth is None else [self.odometry, self.truth]
+
+
+def _check_finite(x: float, y: float, theta: float) -> None:
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(theta)):
+        raise ValueError(f"pose must be finite, got x={x}, y={y}, theta={theta}")
