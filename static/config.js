@@ -1,0 +1,171 @@
+// Configuration forms (robot geometry, PID, LED): built from a field table, prefilled from
+// GET /api/config/*, validated like the server does, and showing the firmware's result.
+
+import { callApi, describeResult } from "./api.js";
+
+const F32_MAX = 3.4028234663852886e38;
+const U32_MAX = 4294967295;
+
+/** Field kinds: "positive" f32 > 0, "real" any finite f32, "count" integer u32 > 0. */
+const PID_TRIPLE = [
+  ["proportional", "P", "real"],
+  ["integral", "I", "real"],
+  ["derivative", "D", "real"],
+];
+
+export const CONFIG_FORMS = {
+  robot: {
+    title: "Robot geometry",
+    fields: [
+      ["baseline", "Baseline (m)", "positive"],
+      ["wheel_circumference_left", "Wheel circumference left (m)", "positive"],
+      ["wheel_circumference_right", "Wheel circumference right (m)", "positive"],
+      ["ticks_per_revolution_left", "Ticks / revolution left", "count"],
+      ["ticks_per_revolution_right", "Ticks / revolution right", "count"],
+    ],
+  },
+  pid: {
+    title: "PID gains",
+    groups: ["left", "right", "cross"],
+    fields: PID_TRIPLE,
+  },
+  led: {
+    title: "Battery LED",
+    fields: [
+      ["voltage_red", "Red below (V)", "real"],
+      ["voltage_orange", "Orange below (V)", "real"],
+      ["voltage_hysteresis", "Hysteresis (V)", "real"],
+      ["update_period", "Update period (ms)", "count"],
+    ],
+  },
+};
+
+/** Check one field's text; returns [value, null] or [null, error message]. */
+export function parseField(text, kind) {
+  const trimmed = String(text).trim();
+  if (trimmed === "") return [null, "required"];
+  const value = Number(trimmed);
+  if (!Number.isFinite(value)) return [null, "must be a finite number"];
+  if (kind === "count") {
+    if (!Number.isInteger(value)) return [null, "must be a whole number"];
+    if (value <= 0) return [null, "must be > 0"];
+    if (value > U32_MAX) return [null, `must be ≤ ${U32_MAX}`];
+    return [value, null];
+  }
+  if (Math.abs(value) > F32_MAX) return [null, "too large for a 32-bit float"];
+  if (kind === "positive" && !(value > 0)) return [null, "must be > 0"];
+  return [value, null];
+}
+
+/** The input elements of a form, as [path, label, kind] with path like "left.proportional". */
+function fieldPaths(spec) {
+  if (!spec.groups) return spec.fields.map(([name, label, kind]) => [name, label, kind]);
+  return spec.groups.flatMap((group) =>
+    spec.fields.map(([name, label, kind]) => [`${group}.${name}`, `${group} ${label}`, kind]),
+  );
+}
+
+/** Build the inputs of one config form inside `form` (a <form data-config="name">). */
+function renderFields(form, name, spec) {
+  const grid = form.querySelector(".fields");
+  const makeInput = (path, label, kind) => {
+    const input = document.createElement("input");
+    input.type = "text";
+    input.inputMode = kind === "count" ? "numeric" : "decimal";
+    input.name = path;
+    input.autocomplete = "off";
+    input.dataset.kind = kind;
+    input.dataset.testid = `${name}-${path.replace(".", "-")}`;
+    input.setAttribute("aria-label", label);
+    return input;
+  };
+  if (spec.groups) {
+    grid.classList.add("pid-grid");
+    grid.append(document.createElement("span"));
+    for (const [, short] of spec.fields) grid.append(Object.assign(document.createElement("span"), { className: "col-head", textContent: short }));
+    for (const group of spec.groups) {
+      grid.append(Object.assign(document.createElement("span"), { className: "row-head", textContent: group }));
+      for (const [field, short, kind] of spec.fields) {
+        grid.append(makeInput(`${group}.${field}`, `${group} ${short}`, kind));
+      }
+    }
+    return;
+  }
+  for (const [path, label, kind] of spec.fields) {
+    const row = document.createElement("label");
+    row.className = "field";
+    row.append(Object.assign(document.createElement("span"), { textContent: label }));
+    row.append(makeInput(path, label, kind));
+    grid.append(row);
+  }
+}
+
+/** Put the server's last accepted values into the form's inputs. */
+function fill(form, spec, values) {
+  if (!values || typeof values !== "object") return;
+  for (const [path] of fieldPaths(spec)) {
+    const value = path.split(".").reduce((obj, key) => (obj == null ? obj : obj[key]), values);
+    if (value !== undefined && value !== null) form.elements[path].value = String(value);
+  }
+}
+
+/** Read and validate the form; returns {body} or {errors: [text]} (and marks bad inputs). */
+function readForm(form, spec) {
+  const body = {};
+  const errors = [];
+  for (const [path, label, kind] of fieldPaths(spec)) {
+    const input = form.elements[path];
+    const [value, error] = parseField(input.value, kind);
+    input.classList.toggle("invalid", error !== null);
+    if (error !== null) {
+      errors.push(`${label}: ${error}`);
+      continue;
+    }
+    const keys = path.split(".");
+    let target = body;
+    for (const key of keys.slice(0, -1)) target = target[key] ??= {};
+    target[keys.at(-1)] = value;
+  }
+  return errors.length ? { errors } : { body };
+}
+
+/** Show a result next to the form: kind is "ok", "error" or "pending". */
+function showResult(form, kind, text) {
+  const out = form.querySelector(".result");
+  out.className = `result ${kind}`;
+  out.textContent = text;
+}
+
+/** Text for a firmware refusal, with a hint on how to get past it. */
+function refusalText(result, mode) {
+  const name = describeResult(result);
+  if (name === "Error_Command_NotAvailable") {
+    return mode() === "config" ? name : `${name} — switch to Config first`;
+  }
+  return name;
+}
+
+/** Wire every config form on the page; mode() gives the server's current mode. */
+export function setupConfigForms(root, { mode }) {
+  for (const form of root.querySelectorAll("form[data-config]")) {
+    const name = form.dataset.config;
+    const spec = CONFIG_FORMS[name];
+    renderFields(form, name, spec);
+    callApi("GET", `/api/config/${name}`).then((result) => {
+      if (result.ok) fill(form, spec, result.body);
+    });
+    form.addEventListener("submit", async (event) => {
+      event.preventDefault();
+      const parsed = readForm(form, spec);
+      if (parsed.errors) {
+        showResult(form, "error", `Not sent — ${parsed.errors.join("; ")}`);
+        return;
+      }
+      showResult(form, "pending", "Sending…");
+      const result = await callApi("PUT", `/api/config/${name}`, parsed.body);
+      if (result.ok && result.body?.result === "Ok") showResult(form, "ok", "Ok");
+      else if (result.ok) showResult(form, "ok", describeResult(result));
+      else showResult(form, "error", refusalText(result, mode));
+    });
+  }
+}

@@ -1,0 +1,101 @@
+// A small canvas strip chart: several series over a sliding time window, drawn by hand.
+
+/** Time series of (t seconds, value) pairs drawn on one canvas, newest at the right edge. */
+export class StripChart {
+  /** series: [{name, color, dashed}]; windowS: how many seconds are shown. */
+  constructor(canvas, { series, windowS = 10, unit = "", minSpan = 0.2 }) {
+    this.canvas = canvas;
+    this.series = series.map((s) => ({ ...s, points: [] }));
+    this.windowS = windowS;
+    this.unit = unit;
+    this.minSpan = minSpan;
+    this.latestT = null;
+    this.dirty = true;
+  }
+
+  /** Add one sample per series (values in the order the series were given). */
+  push(t, values) {
+    this.latestT = t;
+    values.forEach((value, i) => {
+      if (!Number.isFinite(value)) return;
+      const points = this.series[i].points;
+      points.push([t, value]);
+      while (points.length > 0 && points[0][0] < t - this.windowS - 1) points.shift();
+    });
+    this.dirty = true;
+  }
+
+  /** Redraw if anything changed since the last draw. */
+  draw() {
+    if (!this.dirty) return;
+    this.dirty = false;
+    const canvas = this.canvas;
+    const ratio = window.devicePixelRatio || 1;
+    const width = Math.max(1, Math.round(canvas.clientWidth * ratio));
+    const height = Math.max(1, Math.round(canvas.clientHeight * ratio));
+    if (canvas.width !== width || canvas.height !== height) {
+      canvas.width = width;
+      canvas.height = height;
+    }
+    const ctx = canvas.getContext("2d");
+    ctx.setTransform(ratio, 0, 0, ratio, 0, 0);
+    const w = canvas.clientWidth;
+    const h = canvas.clientHeight;
+    ctx.clearRect(0, 0, w, h);
+    const [low, high] = this.range();
+    const left = 38;
+    const plotW = w - left - 4;
+    const plotH = h - 8;
+    const x = (t) => left + plotW * (1 - (this.latestT - t) / this.windowS);
+    const y = (v) => 4 + plotH * (1 - (v - low) / (high - low));
+
+    ctx.font = "10px system-ui, sans-serif";
+    ctx.fillStyle = "#8a94a6";
+    ctx.strokeStyle = "#2a3242";
+    ctx.lineWidth = 1;
+    for (const v of [low, (low + high) / 2, high]) {
+      ctx.beginPath();
+      ctx.moveTo(left, y(v));
+      ctx.lineTo(left + plotW, y(v));
+      ctx.stroke();
+      ctx.fillText(v.toFixed(2), 2, Math.min(h - 2, Math.max(10, y(v) + 3)));
+    }
+    if (low < 0 && high > 0) {
+      ctx.strokeStyle = "#4a5568";
+      ctx.beginPath();
+      ctx.moveTo(left, y(0));
+      ctx.lineTo(left + plotW, y(0));
+      ctx.stroke();
+    }
+    if (this.latestT === null) return;
+    for (const s of this.series) {
+      ctx.strokeStyle = s.color;
+      ctx.lineWidth = s.dashed ? 1.5 : 2;
+      ctx.setLineDash(s.dashed ? [5, 3] : []);
+      ctx.beginPath();
+      s.points.forEach(([t, v], i) => {
+        if (i === 0) ctx.moveTo(x(t), y(v));
+        else ctx.lineTo(x(t), y(v));
+      });
+      ctx.stroke();
+    }
+    ctx.setLineDash([]);
+  }
+
+  /** The value range shown: every visible sample, symmetric-ish, at least minSpan wide. */
+  range() {
+    let low = Infinity;
+    let high = -Infinity;
+    for (const s of this.series) {
+      for (const [t, v] of s.points) {
+        if (this.latestT !== null && t < this.latestT - this.windowS) continue;
+        low = Math.min(low, v);
+        high = Math.max(high, v);
+      }
+    }
+    if (!Number.isFinite(low)) return [-this.minSpan / 2, this.minSpan / 2];
+    const mid = (low + high) / 2;
+    const half = Math.max((high - low) * 0.6, this.minSpan / 2);
+    return [mid - half, mid + half];
+  }
+}

@@ -1,0 +1,97 @@
+// TeleopSender: the one code path from every input (keyboard, joystick, gamepad)
+// to velocity commands on /ws/teleop.
+
+/** Sends the combined input at a fixed rate while any input is held; zero once on release. */
+export class TeleopSender {
+  /**
+   * socket: a ReconnectingSocket on /ws/teleop; limits(): {linear, angular} maximum speeds
+   * (the speed-limit slider); canDrive(): whether this page may drive now.
+   */
+  constructor(socket, { limits, canDrive, periodMs = 40, onSend = () => {} }) {
+    this.socket = socket;
+    this.limits = limits;
+    this.canDrive = canDrive;
+    this.periodMs = periodMs;
+    this.onSend = onSend;
+    this.inputs = new Map();
+    this.timer = null;
+    this.sending = false;
+    this.lastSent = { linear: 0, angular: 0 };
+  }
+
+  /** Register an input source; `reset()` makes it forget whatever it holds. */
+  addSource(name, reset) {
+    this.inputs.set(name, { intent: null, reset });
+  }
+
+  /** Set a source's intent ({linear, angular} each in [-1, 1]) or null when it holds nothing. */
+  setIntent(name, intent) {
+    const input = this.inputs.get(name);
+    if (!input) throw new Error(`unknown teleop source ${name}`);
+    const wasIdle = !this.anyHeld();
+    input.intent = intent;
+    if (intent !== null && wasIdle) {
+      this.tick();
+      if (this.timer === null) this.timer = setInterval(() => this.tick(), this.periodMs);
+    }
+  }
+
+  /** True while any source holds an input. */
+  anyHeld() {
+    for (const input of this.inputs.values()) if (input.intent !== null) return true;
+    return false;
+  }
+
+  /** The command the held inputs ask for, scaled by the speed limit (m/s, rad/s). */
+  command() {
+    let linear = 0;
+    let angular = 0;
+    for (const { intent } of this.inputs.values()) {
+      if (intent === null) continue;
+      linear += intent.linear;
+      angular += intent.angular;
+    }
+    const clamp = (v) => Math.max(-1, Math.min(1, v));
+    const { linear: maxLinear, angular: maxAngular } = this.limits();
+    return { linear: clamp(linear) * maxLinear, angular: clamp(angular) * maxAngular };
+  }
+
+  /** One period: send the held command, or a single zero after the last release. */
+  tick() {
+    if (this.anyHeld()) {
+      if (!this.canDrive() || !this.socket.isOpen) {
+        // Never drive while not allowed; inputs must be pressed again afterwards.
+        this.stop({ sendZero: this.sending });
+        return;
+      }
+      this.send(this.command());
+      this.sending = true;
+      return;
+    }
+    this.stop({ sendZero: this.sending });
+  }
+
+  /** Stop at once: forget every held input, stop the timer, optionally send one zero. */
+  stop({ sendZero = true } = {}) {
+    for (const input of this.inputs.values()) {
+      if (input.intent !== null) {
+        input.intent = null;
+        input.reset();
+      }
+    }
+    if (this.timer !== null) {
+      clearInterval(this.timer);
+      this.timer = null;
+    }
+    if (sendZero && this.socket.isOpen) this.send({ linear: 0, angular: 0 });
+    this.sending = false;
+  }
+
+  /** Put one command on the socket and remember it. */
+  send(command) {
+    if (this.socket.send(command)) {
+      this.lastSent = command;
+      this.onSend(command);
+    }
+  }
+}
