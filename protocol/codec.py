@@ -15,6 +15,7 @@ from typing import Any
 
 from .crc import crc32_mpeg2
 from .errors import CrcError, FrameLengthError, UnknownTypeError
+from .float32 import float32_nan_bits, float32_nan_from_bits, float_fields
 from .messages import (
     ConfigLed,
     ConfigPid,
@@ -55,6 +56,8 @@ _EMPTY: dict[MessageType, type] = {
     MessageType.Emergency_End: EmergencyEnd,
 }
 _ZERO_BODY = bytes(BODY_SIZE)
+_FLOAT_FIELDS = {kind: float_fields(fmt) for kind, fmt in _BODY_FORMATS.items()}
+_RESPONSE_TYPES = (MessageType.Response, MessageType.None_)
 
 
 def _body_values(message: Message) -> tuple[Any, ...]:
@@ -100,14 +103,20 @@ def _body_values(message: Message) -> tuple[Any, ...]:
 
 def encode_body(message: Message) -> bytes:
     """The 36-byte body of message; ValueError if a field does not fit its wire type."""
+    if isinstance(message, Response) and message.type not in _RESPONSE_TYPES:
+        raise ValueError(f"Response: type must be Response or None_, not {message.type!r}")
     fmt = _BODY_FORMATS.get(message.type)
     if fmt is None:
         return _ZERO_BODY
+    values = _body_values(message)
     try:
-        packed = fmt.pack(*_body_values(message))
+        packed = bytearray(fmt.pack(*values))
     except (struct.error, OverflowError) as exc:
         raise ValueError(f"{type(message).__name__}: a field does not fit the wire: {exc}") from exc
-    return packed + bytes(BODY_SIZE - len(packed))
+    for index, offset in _FLOAT_FIELDS[message.type]:
+        if math.isnan(values[index]):  # struct would quiet a signalling NaN
+            packed[offset : offset + 4] = float32_nan_bits(values[index]).to_bytes(4, "little")
+    return bytes(packed) + bytes(BODY_SIZE - len(packed))
 
 
 def frame_crc(frame: bytes) -> int:
@@ -150,12 +159,23 @@ def decode(frame: bytes, *, verify_crc: bool = True) -> Message:
     return decode_body(kind, frame[HEADER_SIZE:])
 
 
+def _unpack_body(kind: MessageType, body: bytes) -> tuple[Any, ...]:
+    """The body fields of kind in wire order, float32 NaNs kept bit for bit."""
+    values = _BODY_FORMATS[kind].unpack_from(body)
+    nans = [(i, at) for i, at in _FLOAT_FIELDS[kind] if math.isnan(values[i])]
+    if not nans:
+        return values
+    fixed = list(values)
+    for index, offset in nans:
+        fixed[index] = float32_nan_from_bits(int.from_bytes(body[offset : offset + 4], "little"))
+    return tuple(fixed)
+
+
 def decode_body(kind: MessageType, body: bytes) -> Message:
     """Build the message of type kind from its 36-byte body."""
     if kind in _EMPTY:
         return _EMPTY[kind]()
-    fmt = _BODY_FORMATS[kind]
-    values = fmt.unpack_from(body)
+    values = _unpack_body(kind, body)
     if kind is MessageType.Config_Robot:
         return ConfigRobot(*values)
     if kind is MessageType.Config_PID:
