@@ -33,7 +33,8 @@ class FrameReader:
     """
 
     def __init__(self, accept: Iterable[int] = RESPONSE_TYPES) -> None:
-        self._accept = frozenset(int(t) for t in accept)
+        """Read frames whose type is in accept; ValueError if accept names no message type."""
+        self._accept = frozenset(int(MessageType(t)) for t in accept)
         self._buffer = bytearray()
         self._hunting = False
         self.frames = 0

@@ -1,4 +1,4 @@
-"""Shared fixtures for the protocol tests: sample frames and the three ways of feeding a reader."""
+"""Shared fixtures for the protocol tests: the three ways of feeding a FrameReader."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import pytest
 
-from protocol import FrameReader, Message, MessageType, Response, Result, encode
+from protocol import FrameReader, Message
 
 Feeder = Callable[[FrameReader, bytes], list[Message]]
 
@@ -37,32 +37,3 @@ FEEDERS: dict[str, Feeder] = {"whole": feed_whole, "halves": feed_halves, "bytew
 def feeder(request: pytest.FixtureRequest) -> Feeder:
     """Each of the three feeding modes in turn: whole, in halves, one byte at a time."""
     return FEEDERS[request.param]
-
-
-def status(n: int) -> Response:
-    """A distinct full status Response (every field non-zero), numbered n."""
-    return Response(
-        ticks_left=100 + n,
-        ticks_right=-200 - n,
-        position_x=1.5 + n,
-        position_y=-0.25 * n,
-        orientation_x=0.5,
-        orientation_y=-0.75,
-        velocity_linear=0.125,
-        velocity_angular=-1.0,
-        delta_millis=10 + n,
-        result=Result.Ok,
-    )
-
-
-@pytest.fixture
-def responses() -> list[Response]:
-    """Three distinct status Responses A, B, C and a UART-error frame D of type None_."""
-    uart_error = Response(result=Result.Error_UART_Overrun, type=MessageType.None_)
-    return [status(0), status(1), status(2), uart_error]
-
-
-@pytest.fixture
-def frames(responses: list[Response]) -> list[bytes]:
-    """The encoded frames of `responses`."""
-    return [encode(r) for r in responses]

@@ -81,3 +81,19 @@ def canonical_frames(draw: st.DrawFn) -> bytes:
         st.binary(min_size=USED_BODY_BYTES.get(kind, 0), max_size=USED_BODY_BYTES.get(kind, 0))
     )
     return seal(int(kind), used)
+
+
+def status(n: int) -> Response:
+    """A distinct full status Response (every field non-zero), numbered n."""
+    return Response(
+        ticks_left=100 + n,
+        ticks_right=-200 - n,
+        position_x=1.5 + n,
+        position_y=-0.25 * n,
+        orientation_x=0.5,
+        orientation_y=-0.75,
+        velocity_linear=0.125,
+        velocity_angular=-1.0,
+        delta_millis=10 + n,
+        result=Result.Ok,
+    )
