@@ -26,10 +26,8 @@ export class ApiResult {
 export async function callApi(method, path, body) {
   const headers = {};
   const token = accessToken();
-  if (method !== "GET") {
-    headers["Content-Type"] = "application/json";
-    if (token) headers.Authorization = `Bearer ${token}`;
-  }
+  if (token) headers.Authorization = `Bearer ${token}`;
+  if (body !== undefined) headers["Content-Type"] = "application/json";
   try {
     const response = await fetch(path, {
       method,

@@ -237,7 +237,7 @@ function render() {
       : state.youDrive
         ? "You are driving"
         : "Nobody drives — you can";
-  $("driver-status").dataset.role = othersDrive ? "viewer" : "driver";
+  $("driver-status").dataset.role = !state.teleopOpen ? "offline" : othersDrive ? "viewer" : "driver";
   $("take-over").hidden = !othersDrive || !state.teleopOpen;
 
   $("mode-hint").textContent = driveHint();

@@ -1,0 +1,156 @@
+"""Browser-test fixtures: a real `p3dx-web --demo` server subprocess and one headless Chromium."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+from playwright.sync_api import Browser, Page, Playwright, sync_playwright
+
+from tests.browser.browser_support import REPO, Server, free_port, wait_until
+
+CHROMIUM = Path(os.environ.get("P3DX_CHROMIUM", "/usr/bin/chromium"))
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+]
+SERVER_START_TIMEOUT_S = 45.0
+
+# Installed before the page's own scripts: a controllable fake gamepad (window.__fakePad,
+# null = none connected) and a switch to make the tab look hidden (window.__setHidden).
+INIT_SCRIPT = """
+(() => {
+  window.__fakePad = null;
+  navigator.getGamepads = () => [window.__fakePad, null, null, null];
+  window.__makePad = (axes, deadman) => ({
+    id: "fake standard gamepad", index: 0, connected: true, mapping: "standard",
+    timestamp: performance.now(), axes: axes,
+    buttons: Array.from({ length: 17 }, (_, i) => ({
+      pressed: i === 4 && deadman, touched: i === 4 && deadman, value: i === 4 && deadman ? 1 : 0,
+    })),
+  });
+  window.__setHidden = (hidden) => {
+    if (hidden) {
+      const hide = (name, value) =>
+        Object.defineProperty(document, name, { configurable: true, get: () => value });
+      hide("visibilityState", "hidden");
+      hide("hidden", true);
+    } else {
+      delete document.visibilityState;
+      delete document.hidden;
+    }
+    document.dispatchEvent(new Event("visibilitychange"));
+  };
+})();
+"""
+
+
+@pytest.fixture(scope="session")
+def server() -> Iterator[Server]:
+    """`p3dx_web.cli --demo` on free loopback ports; ended by its PID at teardown."""
+    port, viser_port = free_port(), free_port()
+    command = [sys.executable, "-m", "p3dx_web.cli", "--demo", "--host", "127.0.0.1"]
+    command += ["--port", str(port), "--viser-port", str(viser_port)]
+    process = subprocess.Popen(
+        command,
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    base_url = f"http://127.0.0.1:{port}"
+    running = Server(base_url)
+    try:
+        deadline = time.monotonic() + SERVER_START_TIMEOUT_S
+        while True:
+            if process.poll() is not None:
+                err = process.stderr.read().decode(errors="replace") if process.stderr else ""
+                pytest.fail(f"server exited with {process.returncode}: {err[-2000:]}")
+            try:
+                if running.http.get("/api/health").status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if time.monotonic() > deadline:
+                pytest.fail(f"server did not answer /api/health within {SERVER_START_TIMEOUT_S} s")
+            time.sleep(0.1)
+        wait_until(lambda: running.http.get("/api/odometry").status_code == 200, 20, "odometry")
+        yield running
+    finally:
+        running.http.close()
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(timeout=5)
+        if process.stderr:
+            process.stderr.close()
+
+
+@pytest.fixture(scope="session")
+def playwright_instance() -> Iterator[Playwright]:
+    """The Playwright driver."""
+    with sync_playwright() as instance:
+        yield instance
+
+
+@pytest.fixture(scope="session")
+def browser(playwright_instance: Playwright) -> Iterator[Browser]:
+    """One headless Debian Chromium for the whole session; missing Chromium is a failure."""
+    if not CHROMIUM.exists():
+        pytest.fail(
+            f"Chromium not found at {CHROMIUM}: install it (apt-get install -y chromium, "
+            "which scripts/test.sh does) or set P3DX_CHROMIUM; browser tests cannot run."
+        )
+    launched = playwright_instance.chromium.launch(
+        executable_path=str(CHROMIUM), args=CHROMIUM_ARGS
+    )
+    yield launched
+    launched.close()
+
+
+@pytest.fixture(scope="module")
+def dashboard(browser: Browser, server: Server) -> Iterator[Page]:
+    """The dashboard at 1280×800 with the fake-gamepad/visibility init script, once per module."""
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    context.add_init_script(INIT_SCRIPT)
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.base_url + "/")
+    page.get_by_test_id("driver-status").get_by_text("You are driving").wait_for(timeout=20_000)
+    yield page
+    context.close()
+    assert errors == [], f"uncaught errors in the page: {errors}"
+
+
+@pytest.fixture
+def driving(dashboard: Page, server: Server) -> Iterator[Page]:
+    """The dashboard ready to drive: e-stop released, Run mode, robot stopped; cleaned up after."""
+    server.post("/api/emergency", {"active": False})
+    response = server.post("/api/mode", {"mode": "run"})
+    assert response.status_code == 200, response.text
+    wait_until(lambda: dashboard.get_by_test_id("mode-value").inner_text() == "run", 10, "run mode")
+    wait_until(server.is_stopped, 10, "robot stopped before the test")
+    yield dashboard
+    dashboard.evaluate("window.__fakePad = null; window.__setHidden(false)")
+    for key in ("KeyW", "KeyA", "KeyS", "KeyD", "Shift"):
+        dashboard.keyboard.up(key)
+    dashboard.mouse.up()
+    server.post("/api/emergency", {"active": False})
