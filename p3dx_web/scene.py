@@ -144,14 +144,15 @@ class RobotScene:
         """View-only controls: nothing here reaches the robot."""
         gui = self.server.gui
         with gui.add_folder("View"):
-            clear = gui.add_button("Clear trail", hint="Forget the drawn trail(s)")
+            self.clear_button = gui.add_button("Clear trail", hint="Forget the drawn trail(s)")
             self.follow_checkbox = gui.add_checkbox("Follow robot", False,
                                                     hint="Keep the camera on the robot")
-            trail_box = gui.add_checkbox("Show trail", True)
-            truth_box = (gui.add_checkbox("Show ground truth", True,
-                                          hint="The emulator's true pose (demo only)")
-                         if self.truth is not None else None)
-        clear.on_click(lambda _event: self.clear_trail())
+            self.trail_checkbox = gui.add_checkbox("Show trail", True)
+            self.truth_checkbox = (gui.add_checkbox("Show ground truth", True,
+                                                    hint="The emulator's true pose (demo only)")
+                                   if self.truth is not None else None)
+        self.clear_button.on_click(lambda _event: self.clear_trail())
+        trail_box, truth_box = self.trail_checkbox, self.truth_checkbox
         trail_box.on_update(lambda _event: self.set_trail_visible(trail_box.value))
         if truth_box is not None:
             truth_box.on_update(lambda _event: self.set_truth_visible(truth_box.value))
