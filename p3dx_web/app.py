@@ -1,0 +1,129 @@
+"""`create_app(settings)`: the FastAPI app; its lifespan owns emulator (demo), link, viser."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import AsyncIterator
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
+
+from . import __version__
+from .access import AccessMiddleware, AccessPolicy
+from .deps import EXCEPTION_HANDLERS
+from .link import RobotLink
+from .profile import DEMO_PROFILE_PATH, load_requests
+from .robot import RobotController
+from .routers import config, control, state
+from .settings import Settings
+from .ws import TeleopHub
+from .ws import router as ws_router
+
+log = logging.getLogger(__name__)
+TRUTH_PERIOD = 0.25
+"""s: how often the demo's ground truth is drawn (a few Hz)."""
+
+
+def static_dir() -> Path | None:
+    """The page: `p3dx_web/static` in a wheel, else the repository's `static/`."""
+    for candidate in (Path(__file__).with_name("static"), Path(__file__).parent.parent / "static"):
+        if candidate.is_dir():
+            return candidate
+    return None
+
+
+def install_access(app: FastAPI, settings: Settings) -> None:
+    """The access seam (issue 6): every middleware is added here and nowhere else.
+
+    `AccessMiddleware` checks token, Origin and Host on HTTP requests and WebSocket
+    upgrades; `ws.admit()` is the per-handler seam for anything it cannot see.
+    """
+    policy = AccessPolicy.build(settings.token, settings.private, settings.allow_origin)
+    app.add_middleware(AccessMiddleware, policy=policy)
+
+
+def create_app(settings: Settings) -> FastAPI:
+    """Build the app; nothing live exists until the lifespan starts."""
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        async with contextlib.AsyncExitStack() as stack:
+            await _start(app, settings, stack)
+            yield
+
+    app = FastAPI(title="p3dx-web", version=__version__, lifespan=lifespan,
+                  description="Pioneer-3DX dashboard and teleoperation API (SI units, REP-103).")
+    app.state.settings = settings
+    for exc_type, handler in EXCEPTION_HANDLERS.items():
+        app.add_exception_handler(exc_type, handler)
+    install_access(app, settings)
+    app.include_router(state.router)
+    app.include_router(config.router)
+    app.include_router(control.router)
+    app.include_router(ws_router)
+    page = static_dir()
+    if page is not None:
+        app.mount("/", StaticFiles(directory=page, html=True), name="static")
+    return app
+
+
+async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitStack) -> None:
+    """Start emulator (demo), link, controller, viser; register their stops in reverse."""
+    url = settings.serial
+    profile_path = settings.profile or (DEMO_PROFILE_PATH if settings.demo else None)
+    profile = load_requests(profile_path) if profile_path else []
+    app.state.emulator = None
+    if settings.demo:
+        from emulator.transport import serve_pty
+
+        handle = serve_pty(baud=115200)
+        stack.callback(handle.close)
+        app.state.emulator = handle
+        url = handle.url
+    link = RobotLink(url, poll_hz=settings.poll_hz, crc=settings.crc,
+                     transaction_timeout=settings.transaction_timeout, profile=profile)
+    controller = RobotController(settings, link, asyncio.get_running_loop())
+    app.state.controller = controller
+    app.state.teleop = TeleopHub(controller)
+    link.start()
+    stack.callback(link.close)
+    app.state.viser_url = None
+    if settings.viser:
+        await _start_viser(app, settings, controller, stack)
+
+
+async def _start_viser(app: FastAPI, settings: Settings, controller: RobotController,
+                       stack: contextlib.AsyncExitStack) -> None:
+    """The 3D scene: a viser server on the API's host, a RobotScene following odometry."""
+    import viser
+
+    server = await asyncio.to_thread(
+        viser.ViserServer, host=settings.host, port=settings.viser_port, verbose=False
+    )
+    stack.callback(server.stop)
+    shown_host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
+    app.state.viser_url = f"http://{shown_host}:{server.get_port()}/"
+    try:
+        from .scene import RobotScene
+    except ImportError:
+        log.warning("p3dx_web.scene is not there: the 3D scene shows no robot")
+        return
+    scene: Any = RobotScene(server, show_truth=settings.demo)
+    handle = app.state.emulator
+    last_truth = [0.0]
+
+    def on_pose(x: float, y: float, theta: float) -> None:
+        scene.update_pose(x, y, theta)
+        now = time.monotonic()
+        if handle is not None and now - last_truth[0] >= TRUTH_PERIOD:
+            last_truth[0] = now
+            with handle.lock:
+                truth = handle.emulator.ground_truth
+            scene.update_truth(truth.x, truth.y, truth.theta)
+
+    controller.add_pose_listener(on_pose)

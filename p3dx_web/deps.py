@@ -1,0 +1,87 @@
+"""FastAPI dependencies as named `Annotated` aliases, and firmware answers → HTTP errors."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Request
+from fastapi.responses import JSONResponse
+
+from protocol import Response, Result
+
+from .link import LinkClosed, LinkTimeout
+from .robot import CommandRefused, RobotController
+from .settings import Settings
+
+
+class FirmwareRefused(Exception):
+    """The firmware answered something other than Ok (→ 409 with its result)."""
+
+    def __init__(self, answer: Response) -> None:
+        super().__init__(result_name(answer))
+        self.answer = answer
+
+
+def result_name(answer: Response) -> str:
+    """The firmware's name of the answer's result code."""
+    code = int(answer.result)
+    return Result(code).name if code in Result._value2member_map_ else f"Unknown_{code}"
+
+
+def result_body(answer: Response) -> dict[str, str | int]:
+    """`{"result": name, "code": id}`."""
+    return {"result": result_name(answer), "code": int(answer.result)}
+
+
+def ok_or_raise(answer: Response) -> Response:
+    """Return answer if the firmware said Ok, else raise FirmwareRefused."""
+    if answer.result != Result.Ok:
+        raise FirmwareRefused(answer)
+    return answer
+
+
+def get_controller(request: Request) -> RobotController:
+    """The app's robot controller (made in the lifespan)."""
+    controller: RobotController = request.app.state.controller
+    return controller
+
+
+def get_settings(request: Request) -> Settings:
+    """The app's settings."""
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+Controller = Annotated[RobotController, Depends(get_controller)]
+AppSettings = Annotated[Settings, Depends(get_settings)]
+
+
+async def on_firmware_refused(_: Request, exc: Exception) -> JSONResponse:
+    """409 with the firmware's result."""
+    assert isinstance(exc, FirmwareRefused)
+    return JSONResponse(result_body(exc.answer), status_code=409)
+
+
+async def on_command_refused(_: Request, exc: Exception) -> JSONResponse:
+    """409: the server refused before the wire (nothing was sent)."""
+    body = {"result": Result.Error_Command_NotAvailable.name,
+            "code": int(Result.Error_Command_NotAvailable), "detail": str(exc), "sent": False}
+    return JSONResponse(body, status_code=409)
+
+
+async def on_link_closed(_: Request, exc: Exception) -> JSONResponse:
+    """503: the serial link is down."""
+    return JSONResponse({"detail": f"robot link down: {exc}"}, status_code=503)
+
+
+async def on_link_timeout(_: Request, exc: Exception) -> JSONResponse:
+    """504: the board did not answer."""
+    return JSONResponse({"detail": f"robot did not answer: {exc}"}, status_code=504)
+
+
+EXCEPTION_HANDLERS = {
+    FirmwareRefused: on_firmware_refused,
+    CommandRefused: on_command_refused,
+    LinkClosed: on_link_closed,
+    LinkTimeout: on_link_timeout,
+}

@@ -1,0 +1,426 @@
+"""`RobotLink`: the one thread that owns the serial port, one request in flight at a time.
+
+Errors (whose fault): `LinkError` → `LinkClosed` (the port is down: local, 503) and
+`LinkTimeout` (the board did not answer: remote, 504).
+
+What goes out next, in order: emergency requests; mode and config requests; the latest
+velocity (one slot, newer replaces older); the poll at `poll_hz` (Run_SetVelocity from the
+velocity provider while it has something to send in Run, Run_GetStatus otherwise, the zero
+probe while the mode is unknown). Mode follow-ups (see `mode.py`) go out right after the
+answer that calls for them, before anything else. A transaction that gets no answer within
+`transaction_timeout` is counted, late bytes are drained, and the board's 41-byte window is
+realigned with single filler bytes (protocol.md, "Misalignment"). If the port fails, pending
+requests fail with `LinkClosed` and the port is reopened with backoff; on the way back up the
+link learns the mode by probing, zero first (and Emergency_Begin first if the e-stop is latched).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+
+import serial
+
+from protocol import (
+    ConfigLed,
+    EmergencyBegin,
+    FrameReader,
+    MessageType,
+    Request,
+    Response,
+    Result,
+    RunGetStatus,
+    RunSetVelocity,
+    encode,
+)
+
+from .command import Twist
+from .mode import STATUS_TYPES, Followup, ModeTracker, RobotMode
+
+FIRMWARE_DEFAULT_LED = ConfigLed(11.5, 12.5, 0.05, 200)
+_FILLER = b"\x00"
+_MAX_FILLERS = 41
+
+
+class LinkError(Exception):
+    """The link could not carry a request."""
+
+
+class LinkClosed(LinkError):
+    """The serial port is not open (unplugged, not there yet, or the server is stopping)."""
+
+
+class LinkTimeout(LinkError):
+    """The board sent no answer within the transaction timeout."""
+
+
+@dataclass
+class LinkStats:
+    """Counters of the link since start-up; rtt_ms is an EWMA of answered transactions."""
+
+    tx_frames: int = 0
+    rx_frames: int = 0
+    crc_errors: int = 0
+    timeouts: int = 0
+    resyncs: int = 0
+    realigns: int = 0
+    faults: int = 0
+    reconnects: int = 0
+    rtt_ms: float | None = None
+
+
+@dataclass
+class _Job:
+    request: Request
+    futures: list[Future[Response]] = field(default_factory=list)
+    retries: int = 0
+
+
+OdometryListener = Callable[[Response, float], None]
+ResultListener = Callable[[Request, Response], None]
+VelocityProvider = Callable[[float], Twist | None]
+
+
+class RobotLink:
+    """Owns the port on its own thread; submit requests from anywhere, get `Future`s back."""
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        baudrate: int = 115200,
+        poll_hz: float = 50.0,
+        crc: bool = True,
+        transaction_timeout: float = 0.05,
+        profile: list[Request] | None = None,
+    ) -> None:
+        self.url = url
+        self._baudrate = baudrate
+        self._period = 1.0 / poll_hz
+        self._crc = crc
+        self._timeout = transaction_timeout
+        self.profile = list(profile or [])
+        self.stats = LinkStats()
+        self.tracker = ModeTracker()
+        self.connected = False
+        self.estop_latched = False
+        self.probe_led = FIRMWARE_DEFAULT_LED
+        self._port: serial.SerialBase | None = None
+        self._reader = FrameReader()
+        self._cond = threading.Condition()
+        self._urgent: deque[_Job] = deque()
+        self._requests: deque[_Job] = deque()
+        self._velocity: _Job | None = None
+        self._next_poll = 0.0
+        self._paused = False
+        self._stopping = False
+        self._crc_streak = 0
+        self.velocity_provider: VelocityProvider | None = None
+        self._odometry_listeners: list[OdometryListener] = []
+        self._result_listeners: list[ResultListener] = []
+        self._state_listeners: list[Callable[[], None]] = []
+        self._thread = threading.Thread(target=self._run, name="p3dx-link", daemon=True)
+
+    @property
+    def mode(self) -> RobotMode:
+        """The firmware's mode as inferred so far."""
+        return self.tracker.mode
+
+    def add_odometry_listener(self, listener: OdometryListener) -> None:
+        """Call listener(status, unix_stamp) from the link thread for every status answer."""
+        self._odometry_listeners.append(listener)
+
+    def add_result_listener(self, listener: ResultListener) -> None:
+        """Call listener(request, answer) from the link thread for every answered request."""
+        self._result_listeners.append(listener)
+
+    def add_state_listener(self, listener: Callable[[], None]) -> None:
+        """Call listener() from the link thread when connected or mode change."""
+        self._state_listeners.append(listener)
+
+    def start(self) -> None:
+        """Start the link thread (it opens the port and keeps it open)."""
+        self._thread.start()
+
+    def close(self) -> None:
+        """Command zero if in Run, close the port, end the thread."""
+        with self._cond:
+            self._stopping = True
+            self._cond.notify_all()
+        self._thread.join(timeout=5.0)
+
+    def pause(self, paused: bool = True) -> None:
+        """Hold (or resume) all traffic: nothing is sent while paused, not even polls."""
+        with self._cond:
+            self._paused = paused
+            self._cond.notify_all()
+
+    def submit(self, request: Request, *, urgent: bool = False) -> Future[Response]:
+        """Queue request (urgent: ahead of everything); the future gets the board's answer."""
+        job = _Job(request, [Future()])
+        with self._cond:
+            if not self.connected or self._stopping:
+                job.futures[0].set_exception(LinkClosed(f"serial link {self.url} is down"))
+                return job.futures[0]
+            (self._urgent if urgent else self._requests).append(job)
+            self._cond.notify_all()
+        return job.futures[0]
+
+    def set_velocity(self, twist: Twist) -> Future[Response]:
+        """Put twist in the velocity slot (replacing an unsent one); it goes out next free slot."""
+        future: Future[Response] = Future()
+        with self._cond:
+            if not self.connected or self._stopping:
+                future.set_exception(LinkClosed(f"serial link {self.url} is down"))
+                return future
+            old = self._velocity.futures if self._velocity else []
+            self._velocity = _Job(RunSetVelocity(twist.linear, twist.angular), [*old, future])
+            self._cond.notify_all()
+        return future
+
+    # ---- the link thread ----
+
+    def _run(self) -> None:
+        backoff = 0.05
+        while not self._stopping:
+            if self._port is None:
+                if not self._open():
+                    with self._cond:
+                        self._cond.wait(backoff)
+                    backoff = min(backoff * 2.0, 1.0)
+                    continue
+                backoff = 0.05
+            try:
+                if not self.connected:
+                    self._link_up()
+                job = self._next_job()
+                if job is not None:
+                    self._execute(job)
+            except (serial.SerialException, OSError) as exc:
+                self._link_down(exc)
+        self._shutdown()
+
+    def _open(self) -> bool:
+        try:
+            self._port = serial.serial_for_url(
+                self.url, baudrate=self._baudrate, timeout=0.005, write_timeout=1.0
+            )
+        except (serial.SerialException, OSError, ValueError):
+            self._port = None
+            return False
+        return True
+
+    def _link_up(self) -> None:
+        self._reader.clear()
+        self.tracker.reset()
+        with self._cond:
+            self.connected = True
+        self._notify_state()
+        if self.estop_latched:
+            self._execute(_Job(EmergencyBegin()))
+        self._execute(_Job(RunSetVelocity(0.0, 0.0)))
+        self._next_poll = time.monotonic() + self._period
+
+    def _link_down(self, exc: BaseException) -> None:
+        port, self._port = self._port, None
+        if port is not None:
+            with contextlib.suppress(serial.SerialException, OSError):
+                port.close()
+        with self._cond:
+            was_connected = self.connected
+            self.connected = False
+            jobs = [*self._urgent, *self._requests]
+            if self._velocity:
+                jobs.append(self._velocity)
+            self._urgent.clear()
+            self._requests.clear()
+            self._velocity = None
+        for job in jobs:
+            _fail(job, LinkClosed(f"serial link {self.url} went down: {exc}"))
+        self.tracker.reset()
+        if was_connected:
+            self.stats.reconnects += 1
+            self._notify_state()
+
+    def _shutdown(self) -> None:
+        with self._cond:
+            jobs = [*self._urgent, *self._requests, *([self._velocity] if self._velocity else [])]
+            self._urgent.clear()
+            self._requests.clear()
+            self._velocity = None
+        for job in jobs:
+            _fail(job, LinkClosed("the server is stopping"))
+        if self._port is not None:
+            try:
+                if self.connected and self.mode in (RobotMode.RUN, RobotMode.UNKNOWN):
+                    self._transact(RunSetVelocity(0.0, 0.0))
+                self._port.close()
+            except (serial.SerialException, OSError):
+                pass
+            self._port = None
+        self.connected = False
+
+    def _next_job(self) -> _Job | None:
+        with self._cond:
+            while not self._stopping:
+                if not self._paused:
+                    if self._urgent:
+                        return self._urgent.popleft()
+                    if self._requests:
+                        return self._requests.popleft()
+                    if self._velocity is not None:
+                        job, self._velocity = self._velocity, None
+                        return job
+                    now = time.monotonic()
+                    if now >= self._next_poll:
+                        self._next_poll = max(self._next_poll + self._period, now)
+                        return self._poll_job(now)
+                    self._cond.wait(self._next_poll - now)
+                else:
+                    self._cond.wait(0.1)
+        return None
+
+    def _poll_job(self, now: float) -> _Job:
+        mode = self.tracker.mode
+        if mode is RobotMode.UNKNOWN:
+            return _Job(RunSetVelocity(0.0, 0.0))
+        if mode is RobotMode.RUN and self.velocity_provider is not None:
+            twist = self.velocity_provider(now)
+            if twist is not None:
+                return _Job(RunSetVelocity(twist.linear, twist.angular))
+        return _Job(RunGetStatus())
+
+    def _execute(self, job: _Job) -> None:
+        """Send job's request (retrying an emergency once), run follow-ups, resolve futures."""
+        try:
+            answer = self._transact(job.request)
+            while answer is None and isinstance(job.request, EmergencyBegin) and job.retries < 2:
+                job.retries += 1
+                answer = self._transact(job.request)
+        except BaseException as exc:
+            _fail(job, LinkClosed(f"serial link {self.url} went down: {exc}"))
+            raise
+        mode_before = self.tracker.mode
+        followup = self.tracker.observe(job.request.type, answer)
+        self._run_followups(followup)
+        if self.tracker.mode is not mode_before:
+            self._notify_state()
+        for future in job.futures:
+            if future.done():
+                continue
+            if answer is None:
+                future.set_exception(LinkTimeout(f"no answer to {job.request.type.name}"))
+            else:
+                future.set_result(answer)
+
+    def _run_followups(self, followup: Followup) -> None:
+        for _ in range(8):  # a probe chain is at most zero → LED → profile
+            if followup is Followup.NONE:
+                return
+            if followup is Followup.APPLY_PROFILE:
+                for request in self.profile:
+                    self.tracker.observe(request.type, self._transact(request))
+                return
+            probe: Request = (
+                RunSetVelocity(0.0, 0.0) if followup is Followup.ZERO_VELOCITY else self.probe_led
+            )
+            followup = self.tracker.observe(probe.type, self._transact(probe))
+
+    def _transact(self, request: Request) -> Response | None:
+        """One request → one answer (None after a timeout, with the board realigned)."""
+        assert self._port is not None
+        port = self._port
+        self._absorb(port.read(port.in_waiting) if port.in_waiting else b"")
+        port.write(encode(request, crc=self._crc))
+        self.stats.tx_frames += 1
+        sent = time.monotonic()
+        answer = self._await_answer(port, sent + self._timeout)
+        if answer is None:
+            self.stats.timeouts += 1
+            self._drain(port)
+            self._realign(port)
+            return None
+        rtt = (time.monotonic() - sent) * 1000.0
+        previous = self.stats.rtt_ms
+        self.stats.rtt_ms = rtt if previous is None else 0.9 * previous + 0.1 * rtt
+        self._after_answer(request, answer)
+        return answer
+
+    def _after_answer(self, request: Request, answer: Response) -> None:
+        if int(answer.result) == Result.Error_UART_Crc:
+            self._crc_streak += 1
+            if self._crc_streak >= 2:
+                self._crc_streak = 0
+                self._realign(self._port)
+        else:
+            self._crc_streak = 0
+        if isinstance(request, ConfigLed) and answer.result == Result.Ok:
+            self.probe_led = request
+        for result_listener in self._result_listeners:
+            result_listener(request, answer)
+        if request.type in STATUS_TYPES and answer.result == Result.Ok:
+            stamp = time.time()
+            for listener in self._odometry_listeners:
+                listener(answer, stamp)
+
+    def _await_answer(self, port: serial.SerialBase, deadline: float) -> Response | None:
+        while True:
+            want = max(1, 41 - self._reader.pending)
+            data = port.read(want)
+            for message in self._absorb(data):
+                return message
+            if time.monotonic() >= deadline:
+                return None
+
+    def _absorb(self, data: bytes) -> list[Response]:
+        """Feed bytes to the framer; count; set unsolicited fault frames aside."""
+        if not data:
+            return []
+        answers: list[Response] = []
+        for message in self._reader.feed(data):
+            assert isinstance(message, Response)
+            self.stats.rx_frames += 1
+            fault = message.result == Result.Error_FaultPinTriggered
+            if fault and message.type is MessageType.Response:
+                self.stats.faults += 1
+                continue
+            answers.append(message)
+        self.stats.crc_errors = self._reader.crc_errors
+        self.stats.resyncs = self._reader.resyncs
+        return answers
+
+    def _drain(self, port: serial.SerialBase) -> None:
+        time.sleep(self._timeout)
+        if port.in_waiting:
+            self._absorb(port.read(port.in_waiting))
+        self._reader.clear()
+
+    def _realign(self, port: serial.SerialBase | None) -> None:
+        """Send single filler bytes until one draws an answer: the board's window is aligned."""
+        if port is None:
+            return
+        self.stats.realigns += 1
+        for _ in range(_MAX_FILLERS):
+            port.write(_FILLER)
+            deadline = time.monotonic() + self._timeout
+            while time.monotonic() < deadline:
+                if port.read(max(1, port.in_waiting)):
+                    time.sleep(self._timeout / 2)
+                    self._absorb(port.read(port.in_waiting) if port.in_waiting else b"")
+                    self._reader.clear()
+                    return
+
+    def _notify_state(self) -> None:
+        for listener in self._state_listeners:
+            listener()
+
+
+def _fail(job: _Job, exc: LinkError) -> None:
+    for future in job.futures:
+        if not future.done():
+            future.set_exception(exc)

@@ -1,0 +1,251 @@
+"""`RobotController`: the asyncio side of the robot — commands in, odometry and state out.
+
+It joins the link (thread) to the arbiter and the API: velocity commands go through the
+`CommandArbiter` under a lock (the link thread asks it for the next velocity each poll),
+answers update the last accepted config, and odometry and state changes are handed to the
+event loop with `call_soon_threadsafe` and fanned out to subscribers.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from protocol import (
+    ConfigLed,
+    ConfigPid,
+    ConfigRobot,
+    EmergencyBegin,
+    EmergencyEnd,
+    PidConstants,
+    Request,
+    Response,
+    Result,
+    RunSetVelocity,
+    heading_from_orientation,
+    yaw_quaternion,
+)
+
+from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
+from .link import LinkClosed, RobotLink
+from .mode import RobotMode
+from .settings import Settings
+
+FIRMWARE_DEFAULT_ROBOT = ConfigRobot(0.3, 0.2 * math.pi, 0.2 * math.pi, 19150, 19150)
+FIRMWARE_DEFAULT_PID = ConfigPid(*(PidConstants(0.1, 0.1, 0.1),) * 3)
+FIRMWARE_DEFAULT_LED = ConfigLed(11.5, 12.5, 0.05, 200)
+ODOMETRY_QUEUE_SIZE = 16
+
+
+class CommandRefused(Exception):
+    """The server refuses a velocity command before the wire (not in Run, e-stop latched)."""
+
+
+@dataclass
+class AcceptedConfig:
+    """What the firmware last accepted (it cannot be read back); power-up defaults at first."""
+
+    robot: ConfigRobot = FIRMWARE_DEFAULT_ROBOT
+    pid: ConfigPid = FIRMWARE_DEFAULT_PID
+    led: ConfigLed = FIRMWARE_DEFAULT_LED
+
+
+@dataclass(frozen=True)
+class WireCommand:
+    """The velocity last put on the wire and the source it came from."""
+
+    linear: float = 0.0
+    angular: float = 0.0
+    source: str | None = None
+
+
+class RobotController:
+    """Everything the routers need: requests, commands, e-stop, latest odometry, fan-out."""
+
+    def __init__(self, settings: Settings, link: RobotLink, loop: asyncio.AbstractEventLoop):
+        self.settings = settings
+        self.link = link
+        self._loop = loop
+        self._lock = threading.Lock()
+        timeout = settings.command_timeout
+        self.arbiter = CommandArbiter(
+            {TELEOP: SourceSpec(10, timeout), REST: SourceSpec(5, timeout)},
+            max_linear=settings.max_linear,
+            max_angular=settings.max_angular,
+            max_linear_accel=settings.max_linear_accel,
+            max_angular_accel=settings.max_angular_accel,
+        )
+        self.config = AcceptedConfig()
+        self.wire_command = WireCommand()
+        self.latest_odometry: dict[str, Any] | None = None
+        self.latch_source: str | None = None
+        self.driver: str | None = None
+        self._seq = 0
+        self._odometry_queues: set[asyncio.Queue[str]] = set()
+        self._state_listeners: list[Callable[[], None]] = []
+        self._pose_listeners: list[Callable[[float, float, float], None]] = []
+        link.velocity_provider = self._provide_velocity
+        link.add_result_listener(self._on_result)
+        link.add_odometry_listener(self._on_status)
+        link.add_state_listener(self._on_link_state)
+
+    @property
+    def mode(self) -> RobotMode:
+        """The firmware's mode as far as the server knows."""
+        return self.link.mode if self.link.connected else RobotMode.UNKNOWN
+
+    async def request(self, request: Request, *, urgent: bool = False) -> Response:
+        """Send one request through the link and await the board's answer."""
+        return await asyncio.wrap_future(self.link.submit(request, urgent=urgent))
+
+    def add_state_listener(self, listener: Callable[[], None]) -> None:
+        """Call listener() on the event loop when mode, connection, e-stop or driver change."""
+        self._state_listeners.append(listener)
+
+    def add_pose_listener(self, listener: Callable[[float, float, float], None]) -> None:
+        """Call listener(x, y, theta) on the event loop for each new odometry."""
+        self._pose_listeners.append(listener)
+
+    def state_changed(self) -> None:
+        """Tell state listeners (call on the event loop)."""
+        for listener in self._state_listeners:
+            listener()
+
+    # ---- velocity commands ----
+
+    def command(self, source: str, linear: float, angular: float) -> asyncio.Future[Response]:
+        """Record a command from source and push the arbiter's output to the wire now."""
+        if self.arbiter.latched:
+            raise CommandRefused("the emergency stop is latched; release it first")
+        if self.mode is not RobotMode.RUN:
+            raise CommandRefused(f"velocity needs Run mode; the robot is in {self.mode.value}")
+        now = time.monotonic()
+        with self._lock:
+            self.arbiter.command(source, linear, angular, now)
+            twist = self.arbiter.step(now)
+        return self._push(twist)
+
+    def release(self, source: str) -> None:
+        """Drop source's command at once (client gone); zero goes out if nothing else drives."""
+        now = time.monotonic()
+        with self._lock:
+            self.arbiter.release(source)
+            twist = self.arbiter.step(now)
+        if self.link.connected and self.mode is RobotMode.RUN:
+            self._push(twist)
+
+    def _push(self, twist: Twist | None) -> asyncio.Future[Response]:
+        if twist is None:
+            done: asyncio.Future[Response] = self._loop.create_future()
+            done.set_result(Response(result=Result.Ok))
+            return done
+        return asyncio.wrap_future(self.link.set_velocity(twist))
+
+    def _provide_velocity(self, now: float) -> Twist | None:
+        with self._lock:
+            return self.arbiter.step(now)
+
+    # ---- emergency ----
+
+    async def emergency(self, active: bool, source: str) -> Response:
+        """Latch the e-stop (Emergency_Begin ahead of all) or release it (Emergency_End)."""
+        if active:
+            with self._lock:
+                self.arbiter.latch()
+            self.link.estop_latched = True
+            self.latch_source = source
+            self._loop.call_soon(self.state_changed)
+            return await self.request(EmergencyBegin(), urgent=True)
+        if not self.link.connected:
+            raise LinkClosed("the serial link is down; the e-stop stays latched")
+        answer = await self.request(EmergencyEnd(), urgent=True)
+        with self._lock:
+            self.arbiter.unlatch()
+        self.link.estop_latched = False
+        self.latch_source = None
+        self.state_changed()
+        return answer
+
+    def emergency_state(self) -> dict[str, Any]:
+        """The e-stop as the API shows it: active (latched or firmware in Emergency)."""
+        in_emergency = self.mode is RobotMode.EMERGENCY
+        source = self.latch_source or ("firmware" if in_emergency else None)
+        return {"active": self.arbiter.latched or in_emergency,
+                "latched": self.arbiter.latched, "source": source}
+
+    # ---- link thread callbacks ----
+
+    def _on_result(self, request: Request, answer: Response) -> None:
+        if answer.result == Result.Ok:
+            if isinstance(request, ConfigRobot):
+                self.config.robot = request
+            elif isinstance(request, ConfigPid):
+                self.config.pid = request
+            elif isinstance(request, ConfigLed):
+                self.config.led = request
+        if isinstance(request, RunSetVelocity):
+            with self._lock:
+                output, source = self.arbiter.output, self.arbiter.output_source
+            mine = (request.linear, request.angular) == (output.linear, output.angular)
+            self.wire_command = WireCommand(
+                request.linear, request.angular, source if mine else "server"
+            )
+
+    def _on_link_state(self) -> None:
+        if not self.link.connected or self.link.mode is not RobotMode.RUN:
+            with self._lock:
+                self.arbiter.clear()  # nothing resumes by itself after this
+                self.arbiter.mark_zero_pending()
+        self._loop.call_soon_threadsafe(self.state_changed)
+
+    def _on_status(self, status: Response, stamp: float) -> None:
+        self._seq += 1
+        message = odometry_json(status, stamp, self._seq)
+        command = self.wire_command
+        message["command"] = {"linear": command.linear, "angular": command.angular,
+                              "source": command.source}
+        self._loop.call_soon_threadsafe(self._publish, message)
+
+    def _publish(self, message: dict[str, Any]) -> None:
+        self.latest_odometry = message
+        encoded = json.dumps(message)
+        for queue in self._odometry_queues:
+            if queue.full():
+                queue.get_nowait()
+            queue.put_nowait(encoded)
+        pose = message["pose"]
+        for listener in self._pose_listeners:
+            listener(pose["x"], pose["y"], pose["theta"])
+
+    def subscribe_odometry(self) -> asyncio.Queue[str]:
+        """A bounded queue of encoded odometry messages (the oldest dropped when full)."""
+        queue: asyncio.Queue[str] = asyncio.Queue(ODOMETRY_QUEUE_SIZE)
+        self._odometry_queues.add(queue)
+        return queue
+
+    def unsubscribe_odometry(self, queue: asyncio.Queue[str]) -> None:
+        """Stop feeding queue."""
+        self._odometry_queues.discard(queue)
+
+
+def odometry_json(status: Response, stamp: float, seq: int) -> dict[str, Any]:
+    """The API's odometry message (REP-103) from a status Response; quaternion from θ."""
+    theta = heading_from_orientation(status.orientation_x, status.orientation_y)
+    qx, qy, qz, qw = yaw_quaternion(theta)
+    return {
+        "stamp": stamp,
+        "seq": seq,
+        "frame_id": "odom",
+        "child_frame_id": "base_link",
+        "pose": {"x": status.position_x, "y": status.position_y, "theta": theta,
+                 "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}},
+        "twist": {"linear": status.velocity_linear, "angular": status.velocity_angular},
+        "ticks": {"left": status.ticks_left, "right": status.ticks_right},
+        "delta_ms": status.delta_millis,
+    }

@@ -1,0 +1,68 @@
+"""Read-only endpoints: health, info, full state, latest odometry."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, HTTPException, Request
+
+from .. import __version__
+from ..deps import AppSettings, Controller
+from ..schemas import LedConfig, PidConfig, RobotConfig
+
+router = APIRouter(prefix="/api", tags=["state"])
+
+
+@router.get("/health")
+async def health(controller: Controller) -> dict[str, Any]:
+    """`ok` whenever the process is up; also says whether the robot link is up."""
+    return {"status": "ok", "link_connected": controller.link.connected}
+
+
+@router.get("/info")
+async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
+    """What the page needs to start: version, viser URL, limits, whether a token is required."""
+    return {
+        "version": __version__,
+        "viser_url": getattr(request.app.state, "viser_url", None),
+        "demo": settings.demo,
+        "poll_hz": settings.poll_hz,
+        "limits": {"max_linear": settings.max_linear, "max_angular": settings.max_angular},
+        "token_required": settings.token is not None,
+    }
+
+
+@router.get("/state")
+async def state(controller: Controller) -> dict[str, Any]:
+    """Mode, link counters, latest odometry, last accepted config, command, e-stop, driver."""
+    link = controller.link
+    stats = link.stats
+    command = controller.wire_command
+    return {
+        "mode": controller.mode.value,
+        "link": {
+            "connected": link.connected, "url": link.url,
+            "tx_frames": stats.tx_frames, "rx_frames": stats.rx_frames,
+            "crc_errors": stats.crc_errors, "timeouts": stats.timeouts,
+            "resyncs": stats.resyncs, "realigns": stats.realigns, "faults": stats.faults,
+            "reconnects": stats.reconnects, "rtt_ms": stats.rtt_ms,
+        },
+        "odometry": controller.latest_odometry,
+        "config": {
+            "robot": RobotConfig.of(controller.config.robot).model_dump(),
+            "pid": PidConfig.of(controller.config.pid).model_dump(),
+            "led": LedConfig.of(controller.config.led).model_dump(),
+        },
+        "command": {"linear": command.linear, "angular": command.angular,
+                    "source": command.source},
+        "emergency": controller.emergency_state(),
+        "driver": controller.driver,
+    }
+
+
+@router.get("/odometry")
+async def odometry(controller: Controller) -> dict[str, Any]:
+    """The latest odometry (503 before the first status answer)."""
+    if controller.latest_odometry is None:
+        raise HTTPException(503, "no odometry yet (the robot has not reported in Run mode)")
+    return controller.latest_odometry

@@ -1,0 +1,137 @@
+"""API schemas (pydantic), separate from the protocol dataclasses; SI units, REP-103.
+
+Bounds mirror what the wire and the firmware accept, so bad input is a 422 before anything
+is sent: floats must be finite and fit f32, tick counts and the LED period must fit u32 and be
+positive, geometry must be positive (the firmware would answer 17/18/19/20 otherwise).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from protocol import ConfigLed, ConfigPid, ConfigRobot, PidConstants
+
+F32_MAX = 3.4028234663852886e38
+U32_MAX = 2**32 - 1
+
+F32 = Annotated[float, Field(ge=-F32_MAX, le=F32_MAX, allow_inf_nan=False)]
+PositiveF32 = Annotated[float, Field(gt=0.0, le=F32_MAX, allow_inf_nan=False)]
+PositiveU32 = Annotated[int, Field(gt=0, le=U32_MAX, strict=True)]
+
+
+class Strict(BaseModel):
+    """Base of request bodies: unknown fields are an error, NaN/inf never accepted."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class ResultBody(BaseModel):
+    """The firmware's answer: its Result name and numeric code."""
+
+    result: str
+    code: int
+
+
+class ModeRequest(Strict):
+    """Switch the firmware between Config and Run."""
+
+    mode: Literal["run", "config"]
+
+
+class EmergencyRequest(Strict):
+    """Latch (true) or release (false) the emergency stop."""
+
+    active: bool
+
+
+class VelocityRequest(Strict):
+    """A body velocity command, held until renewed or expired (command timeout)."""
+
+    linear: Annotated[float, Field(ge=-1.2, le=1.2, allow_inf_nan=False, description="m/s")]
+    angular: Annotated[float, Field(ge=-5.2, le=5.2, allow_inf_nan=False, description="rad/s")]
+
+
+class RobotConfig(Strict):
+    """Robot geometry: metres and encoder ticks per wheel revolution."""
+
+    baseline: PositiveF32
+    wheel_circumference_left: PositiveF32
+    wheel_circumference_right: PositiveF32
+    ticks_per_revolution_left: PositiveU32
+    ticks_per_revolution_right: PositiveU32
+
+    def to_message(self) -> ConfigRobot:
+        """The Config_Robot request."""
+        return ConfigRobot(**self.model_dump())
+
+    @classmethod
+    def of(cls, message: ConfigRobot) -> RobotConfig:
+        """From an accepted Config_Robot."""
+        return cls.model_construct(**{k: getattr(message, k) for k in cls.model_fields})
+
+
+class PidGains(Strict):
+    """One controller's gains."""
+
+    proportional: F32
+    integral: F32
+    derivative: F32
+
+
+class PidConfig(Strict):
+    """The left, right and cross wheel controllers' gains."""
+
+    left: PidGains
+    right: PidGains
+    cross: PidGains
+
+    def to_message(self) -> ConfigPid:
+        """The Config_PID request."""
+        return ConfigPid(*(PidConstants(**g.model_dump()) for g in (self.left, self.right,
+                                                                   self.cross)))
+
+    @classmethod
+    def of(cls, message: ConfigPid) -> PidConfig:
+        """From an accepted Config_PID."""
+        def gains(p: PidConstants) -> PidGains:
+            return PidGains.model_construct(
+                proportional=p.proportional, integral=p.integral, derivative=p.derivative
+            )
+        return cls.model_construct(
+            left=gains(message.left), right=gains(message.right), cross=gains(message.cross)
+        )
+
+
+class LedConfig(Strict):
+    """Battery LED thresholds (V) and update period (ms)."""
+
+    voltage_red: F32
+    voltage_orange: F32
+    voltage_hysteresis: F32
+    update_period: PositiveU32
+
+    def to_message(self) -> ConfigLed:
+        """The Config_LED request."""
+        return ConfigLed(**self.model_dump())
+
+    @classmethod
+    def of(cls, message: ConfigLed) -> LedConfig:
+        """From an accepted Config_LED."""
+        return cls.model_construct(**{k: getattr(message, k) for k in cls.model_fields})
+
+
+class Command(BaseModel):
+    """The velocity last put on the wire and its source (None: held zero / server)."""
+
+    linear: float
+    angular: float
+    source: str | None
+
+
+class VelocityAnswer(ResultBody):
+    """The firmware's answer to the SetVelocity that carried a command, and what was sent."""
+
+    command: Command
+    driving: bool = Field(description="false when a higher-priority source drives instead")

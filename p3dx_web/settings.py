@@ -1,0 +1,54 @@
+"""The server's settings: one `BaseSettings` (env prefix `P3DX_`); the CLI flags map onto it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Self
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+HARDWARE_MAX_LINEAR = 1.2
+"""m/s: the Pioneer-3DX's top speed; limits above it are refused at start-up."""
+HARDWARE_MAX_ANGULAR = 5.2
+"""rad/s: about 300 °/s, the Pioneer-3DX's fastest turn."""
+
+
+class Settings(BaseSettings):
+    """Everything the server needs to start; every field is also `P3DX_<NAME>` in the env."""
+
+    model_config = SettingsConfigDict(env_prefix="P3DX_", extra="forbid")
+
+    serial: str = "/dev/ttyACM0"
+    demo: bool = False
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+    viser: bool = True
+    viser_port: int = Field(8080, ge=0, le=65535)
+    poll_hz: float = Field(50.0, gt=0.0, le=140.0, allow_inf_nan=False)
+    crc: bool = True
+    profile: Path | None = None
+    command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
+    transaction_timeout: float = Field(0.05, gt=0.0, le=1.0, allow_inf_nan=False)
+    max_linear: float = Field(0.75, gt=0.0, allow_inf_nan=False)
+    max_angular: float = Field(2.0, gt=0.0, allow_inf_nan=False)
+    max_linear_accel: float = Field(1.0, gt=0.0, allow_inf_nan=False)
+    max_angular_accel: float = Field(3.0, gt=0.0, allow_inf_nan=False)
+    token: str | None = None
+    private: bool = False
+    allow_origin: list[str] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _within_hardware(self) -> Self:
+        """Refuse limits the robot cannot reach (a typo here must not become a wild robot)."""
+        if self.max_linear > HARDWARE_MAX_LINEAR:
+            raise ValueError(
+                f"max_linear {self.max_linear} m/s is above the Pioneer-3DX's "
+                f"{HARDWARE_MAX_LINEAR} m/s"
+            )
+        if self.max_angular > HARDWARE_MAX_ANGULAR:
+            raise ValueError(
+                f"max_angular {self.max_angular} rad/s is above the Pioneer-3DX's "
+                f"{HARDWARE_MAX_ANGULAR} rad/s"
+            )
+        return self

@@ -1,0 +1,169 @@
+"""WebSockets: `/ws/odometry` (fan-out, bounded queue per client) and `/ws/teleop` (drive).
+
+`admit()` is the access seam: every handler calls it first; the access layer (issue 6)
+plugs a guard into `app.state.websocket_guard(websocket, control) -> bool`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import uuid
+from typing import Any
+
+from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from pydantic import ValidationError
+
+from .command import TELEOP, DriverSeat
+from .robot import CommandRefused, RobotController
+from .schemas import VelocityRequest
+
+router = APIRouter(tags=["websocket"])
+MAX_TELEOP_MESSAGE = 1024
+
+
+async def admit(websocket: WebSocket, *, control: bool) -> bool:
+    """Ask the access guard (if any) whether this upgrade may proceed; close it if not."""
+    guard = getattr(websocket.app.state, "websocket_guard", None)
+    return guard is None or bool(await guard(websocket, control))
+
+
+@router.websocket("/ws/odometry")
+async def odometry_stream(websocket: WebSocket) -> None:
+    """Push every new odometry message (with the commanded velocity) to this client."""
+    if not await admit(websocket, control=False):
+        return
+    controller: RobotController = websocket.app.state.controller
+    await websocket.accept()
+    queue = controller.subscribe_odometry()
+    try:
+        receiver = asyncio.create_task(websocket.receive())  # notices the client leaving
+        while True:
+            getter = asyncio.create_task(queue.get())
+            done, _ = await asyncio.wait({getter, receiver}, return_when=asyncio.FIRST_COMPLETED)
+            if receiver in done:
+                getter.cancel()
+                message = receiver.result()
+                if message["type"] == "websocket.disconnect":
+                    return
+                receiver = asyncio.create_task(websocket.receive())
+                continue
+            await websocket.send_text(getter.result())
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        controller.unsubscribe_odometry(queue)
+        with contextlib.suppress(UnboundLocalError):
+            receiver.cancel()
+
+
+class TeleopHub:
+    """Teleop clients, the driver seat, and the state message each of them is sent."""
+
+    def __init__(self, controller: RobotController) -> None:
+        self.controller = controller
+        self.seat = DriverSeat()
+        self.outboxes: dict[str, asyncio.Queue[dict[str, Any]]] = {}
+        controller.add_state_listener(self.broadcast)
+
+    def state_for(self, client: str) -> dict[str, Any]:
+        """The state message as client sees it."""
+        controller = self.controller
+        return {
+            "type": "state", "mode": controller.mode.value,
+            "emergency": controller.emergency_state()["active"],
+            "driver": self.seat.driver, "you": client, "you_drive": self.seat.driver == client,
+            "connected": controller.link.connected,
+        }
+
+    def broadcast(self) -> None:
+        """Queue a fresh state message for every client."""
+        self.controller.driver = self.seat.driver
+        for client, outbox in self.outboxes.items():
+            outbox.put_nowait(self.state_for(client))
+
+    def join(self, client: str) -> asyncio.Queue[dict[str, Any]]:
+        """Register client (it drives if nobody does) and tell everyone."""
+        outbox: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
+        self.outboxes[client] = outbox
+        self.seat.join(client)
+        self.broadcast()
+        return outbox
+
+    def leave(self, client: str) -> None:
+        """Forget client; if it drove, its command stops at once."""
+        self.outboxes.pop(client, None)
+        if self.seat.leave(client):
+            self.controller.release(TELEOP)
+        self.broadcast()
+
+    def handle(self, client: str, text: str) -> str | None:
+        """Act on one client message; return an error message for a refused one."""
+        if len(text) > MAX_TELEOP_MESSAGE:
+            return f"message longer than {MAX_TELEOP_MESSAGE} characters"
+        try:
+            data = json.loads(text, parse_constant=_refuse_constant)
+        except ValueError as exc:
+            return f"not valid JSON: {exc}"
+        if not isinstance(data, dict):
+            return "a message is a JSON object"
+        if data.get("type") == "take_over" and len(data) == 1:
+            if self.seat.take_over(client) is not None:
+                self.controller.release(TELEOP)  # the old driver's command ends here
+            self.broadcast()
+            return None
+        try:
+            command = VelocityRequest.model_validate(data)
+        except ValidationError as exc:
+            return "not a velocity command: " + "; ".join(
+                f"{'.'.join(map(str, e['loc'])) or 'message'}: {e['msg']}" for e in exc.errors()
+            )
+        if self.seat.driver != client:
+            return "another client is driving; send {\"type\": \"take_over\"} to drive"
+        settings = self.controller.settings
+        if abs(command.linear) > settings.max_linear or abs(command.angular) > settings.max_angular:
+            return (f"beyond the server limits ({settings.max_linear} m/s, "
+                    f"{settings.max_angular} rad/s)")
+        try:
+            self.controller.command(TELEOP, command.linear, command.angular)
+        except CommandRefused as exc:
+            return str(exc)
+        return None
+
+
+def _refuse_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a number")
+
+
+@router.websocket("/ws/teleop")
+async def teleop(websocket: WebSocket) -> None:
+    """Drive with `{"linear", "angular"}`; `{"type": "take_over"}`; state pushed back."""
+    if not await admit(websocket, control=True):
+        return
+    hub: TeleopHub = websocket.app.state.teleop
+    await websocket.accept()
+    client = uuid.uuid4().hex[:8]
+    outbox = hub.join(client)
+    sender = asyncio.create_task(_send_all(websocket, outbox))
+    try:
+        while True:
+            message = await websocket.receive()
+            if message["type"] == "websocket.disconnect":
+                break
+            text = message.get("text")
+            error = "binary messages are not commands" if text is None else hub.handle(client, text)
+            if error is not None:
+                outbox.put_nowait({"type": "error", "message": error})
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        hub.leave(client)
+        sender.cancel()
+        with contextlib.suppress(asyncio.CancelledError, Exception):
+            await sender
+
+
+async def _send_all(websocket: WebSocket, outbox: asyncio.Queue[dict[str, Any]]) -> None:
+    while True:
+        await websocket.send_json(await outbox.get())
