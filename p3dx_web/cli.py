@@ -1,16 +1,93 @@
-"""`p3dx-web`: start the server (stub until its issue lands)."""
+"""`p3dx-web`: start the server (flags map onto `Settings`; `P3DX_*` env vars fill the rest)."""
 
 from __future__ import annotations
 
 import argparse
+import asyncio
+import sys
+from typing import Any
+
+import uvicorn
+from pydantic import ValidationError
+
+from .access import generate_token, is_loopback_host
+from .app import create_app
+from .profile import ProfileError
+from .settings import Settings
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command-line interface."""
-    return argparse.ArgumentParser(prog="p3dx-web", description=__doc__)
+    """The command-line interface; every flag left out keeps the env/default value."""
+    parser = argparse.ArgumentParser(prog="p3dx-web", description=__doc__,
+                                     argument_default=argparse.SUPPRESS)
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--serial", help="device path or pyserial URL (default /dev/ttyACM0)")
+    source.add_argument("--demo", action="store_true", help="drive the built-in emulator")
+    parser.add_argument("--host", help="bind address for API and viser (default 127.0.0.1)")
+    parser.add_argument("--port", type=int, help="HTTP port (default 8000; 0 picks a free one)")
+    parser.add_argument("--viser-port", type=int, help="viser port (default 8080)")
+    parser.add_argument("--no-viser", dest="viser", action="store_false",
+                        help="do not start the 3D scene")
+    parser.add_argument("--poll-hz", type=float, help="status poll rate (default 50)")
+    parser.add_argument("--crc", choices=["on", "off"], help="send real CRCs (default on)")
+    parser.add_argument("--profile", help="TOML profile pushed when the link comes up in Config")
+    parser.add_argument("--command-timeout", type=float, help="s a command holds (default 0.5)")
+    parser.add_argument("--max-linear", type=float, help="m/s (default 0.75, at most 1.2)")
+    parser.add_argument("--max-angular", type=float, help="rad/s (default 2.0, at most 5.2)")
+    parser.add_argument("--max-linear-accel", type=float, help="m/s² (default 1.0)")
+    parser.add_argument("--max-angular-accel", type=float, help="rad/s² (default 3.0)")
+    parser.add_argument("--token", help="required on changing requests (P3DX_TOKEN)")
+    parser.add_argument("--private", action="store_true", help="reads need the token too")
+    parser.add_argument("--allow-origin", action="append", help="another trusted page origin")
+    return parser
+
+
+def settings_from_args(argv: list[str] | None) -> Settings:
+    """Settings from flags over env; ValidationError with a clear message if out of range."""
+    values: dict[str, Any] = vars(build_parser().parse_args(argv))
+    if "crc" in values:
+        values["crc"] = values["crc"] == "on"
+    settings = Settings(**values)
+    if settings.token is None and not is_loopback_host(settings.host):
+        settings = settings.model_copy(update={"token": generate_token()})
+    return settings
+
+
+def ready_line(settings: Settings, port: int) -> str:
+    """The one line printed once the server accepts connections."""
+    host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
+    query = f"?token={settings.token}" if settings.token else ""
+    return f"p3dx-web: dashboard at http://{host}:{port}/{query}"
+
+
+async def serve(settings: Settings) -> None:
+    """Run uvicorn until Ctrl-C/SIGTERM; the lifespan then zeroes the robot and stops all."""
+    config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
+                            log_level="warning", lifespan="on")
+    server = uvicorn.Server(config)
+    task = asyncio.create_task(server.serve())
+    while not server.started and not task.done():
+        await asyncio.sleep(0.02)
+    if server.started:
+        port = server.servers[0].sockets[0].getsockname()[1]
+        print(ready_line(settings, port), flush=True)
+    await task
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point."""
-    build_parser().parse_args(argv)
+    """Entry point: exit 2 on bad settings, 1 if the server could not start."""
+    try:
+        settings = settings_from_args(argv)
+    except ValidationError as exc:
+        messages = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'settings'}: {e['msg']}"
+                             for e in exc.errors())
+        print(f"p3dx-web: bad settings: {messages}", file=sys.stderr)
+        return 2
+    try:
+        asyncio.run(serve(settings))
+    except ProfileError as exc:
+        print(f"p3dx-web: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        pass
     return 0

@@ -138,8 +138,8 @@ class CommandArbiter:
 
     def step(self, now: float) -> Twist | None:
         """The velocity to send now, or None when zero has been sent and is being held."""
-        dt = 0.0 if self._last_step is None else max(0.0, now - self._last_step)
-        dt = min(dt, self.MAX_RAMP_DT)
+        gap = self.MAX_RAMP_DT if self._last_step is None else max(0.0, now - self._last_step)
+        dt = min(gap, self.MAX_RAMP_DT)
         self._last_step = now
         source = self.active_source(now)
         if source is None:

@@ -236,7 +236,7 @@ class RobotController:
 
 def odometry_json(status: Response, stamp: float, seq: int) -> dict[str, Any]:
     """The API's odometry message (REP-103) from a status Response; quaternion from θ."""
-    theta = heading_from_orientation(status.orientation_x, status.orientation_y)
+    theta = heading_from_orientation(status.orientation_x, status.orientation_y) + 0.0
     qx, qy, qz, qw = yaw_quaternion(theta)
     return {
         "stamp": stamp,
