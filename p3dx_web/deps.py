@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+import json
+import math
+from typing import Annotated, Any
 
 from fastapi import Depends, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from protocol import Response, Result
@@ -79,7 +83,27 @@ async def on_link_timeout(_: Request, exc: Exception) -> JSONResponse:
     return JSONResponse({"detail": f"robot did not answer: {exc}"}, status_code=504)
 
 
+def _json_safe(value: Any) -> Any:
+    """value with non-finite floats written as strings (NaN is not JSON)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+async def on_validation_error(_: Request, exc: Exception) -> JSONResponse:
+    """422 listing what is wrong, even when the bad input was NaN or infinity."""
+    assert isinstance(exc, RequestValidationError)
+    detail = _json_safe(jsonable_encoder(exc.errors(), custom_encoder={Exception: str}))
+    json.dumps(detail, allow_nan=False)
+    return JSONResponse({"detail": detail}, status_code=422)
+
+
 EXCEPTION_HANDLERS = {
+    RequestValidationError: on_validation_error,
     FirmwareRefused: on_firmware_refused,
     CommandRefused: on_command_refused,
     LinkClosed: on_link_closed,

@@ -108,6 +108,8 @@ class RobotLink:
         self.stats = LinkStats()
         self.tracker = ModeTracker()
         self.connected = False
+        self.ready = False
+        """True once the link-up sequence (e-stop, zero probe, profile) has run."""
         self.estop_latched = False
         self.probe_led = FIRMWARE_DEFAULT_LED
         self._port: serial.SerialBase | None = None
@@ -224,6 +226,7 @@ class RobotLink:
         if self.estop_latched:
             self._execute(_Job(EmergencyBegin()))
         self._execute(_Job(RunSetVelocity(0.0, 0.0)))
+        self.ready = True
         self._next_poll = time.monotonic() + self._period
 
     def _link_down(self, exc: BaseException) -> None:
@@ -233,7 +236,7 @@ class RobotLink:
                 port.close()
         with self._cond:
             was_connected = self.connected
-            self.connected = False
+            self.connected = self.ready = False
             jobs = [*self._urgent, *self._requests]
             if self._velocity:
                 jobs.append(self._velocity)

@@ -1,0 +1,102 @@
+"""Fixtures for the server tests: a real emulator behind a real pty, and the app driving it."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import pytest
+import uvicorn
+from fastapi.testclient import TestClient
+
+from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
+from emulator.transport import EmulatorHandle, serve_pty
+from p3dx_web.app import create_app
+from p3dx_web.robot import RobotController
+from p3dx_web.settings import Settings
+from protocol import MessageType
+
+BASE_URL = "http://127.0.0.1:8000"
+
+
+def wait_for(predicate: Callable[[], Any], timeout: float = 5.0, what: str = "condition") -> Any:
+    """Poll predicate until it is truthy; fail the test (not a timing check) after timeout."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.01)
+
+
+def sent(board: EmulatorHandle, kind: MessageType) -> list[Any]:
+    """Every decoded message of type kind the board has received so far."""
+    with board.lock:
+        frames = list(board.emulator.received)
+    return [f.message for f in frames if f.message is not None and f.message.type is kind]
+
+
+def received_types(board: EmulatorHandle) -> list[MessageType]:
+    """The type of every decoded frame the board received, in order."""
+    with board.lock:
+        frames = list(board.emulator.received)
+    return [f.message.type for f in frames if f.message is not None]
+
+
+@pytest.fixture
+def board() -> Iterator[EmulatorHandle]:
+    """The emulated board behind a real pty (a short watchdog keeps the tests quick)."""
+    handle = serve_pty(Emulator(EmulatorConfig(watchdog_ms=500)))
+    yield handle
+    handle.close()
+
+
+def server_settings(board: EmulatorHandle, **overrides: Any) -> Settings:
+    """Settings for a server on board's pty, with the demo profile and no viser."""
+    values: dict[str, Any] = {"serial": board.url, "viser": False, "profile": DEMO_PROFILE_PATH}
+    values.update(overrides)
+    return Settings(**values)
+
+
+@contextmanager
+def running_client(settings: Settings) -> Iterator[TestClient]:
+    """The app with its lifespan running, once the link is up and the mode known."""
+    with TestClient(create_app(settings), base_url=BASE_URL) as client:
+        controller: RobotController = client.app.state.controller  # type: ignore[attr-defined]
+        wait_for(lambda: controller.link.ready and controller.mode.value != "unknown",
+                 what="link up and mode known")
+        yield client
+
+
+@pytest.fixture
+def client(board: EmulatorHandle) -> Iterator[TestClient]:
+    """A running app on the board, in Config mode with the demo profile pushed."""
+    with running_client(server_settings(board)) as test_client:
+        yield test_client
+
+
+def controller_of(client: TestClient) -> RobotController:
+    """The app's robot controller."""
+    controller: RobotController = client.app.state.controller  # type: ignore[attr-defined]
+    return controller
+
+
+@contextmanager
+def live_server(settings: Settings) -> Iterator[str]:
+    """A real uvicorn on 127.0.0.1, a free port, in a thread; yields its base URL."""
+    config = uvicorn.Config(create_app(settings), host="127.0.0.1", port=0, log_level="warning")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, name="test-uvicorn", daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: server.started, timeout=15.0, what="uvicorn to start")
+        port = server.servers[0].sockets[0].getsockname()[1]
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10.0)
