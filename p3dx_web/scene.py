@@ -42,7 +42,7 @@ def add_robot_model(
     length, width, height = BODY_SIZE
     scene.add_box(f"{name}/body", color=colours["body"], dimensions=BODY_SIZE, opacity=opacity,
                   position=(0.0, 0.0, BODY_CLEARANCE + height / 2.0))
-    wheel_axis_y = (math.cos(math.pi / 4.0), math.sin(math.pi / 4.0), 0.0, 0.0)  # z → −y
+    wheel_axis_y = (math.cos(math.pi / 4.0), math.sin(math.pi / 4.0), 0.0, 0.0)  # axis z onto y
     for side, sign in (("left", 1.0), ("right", -1.0)):
         scene.add_cylinder(f"{name}/wheel_{side}", radius=WHEEL_DIAMETER / 2.0,
                            height=WHEEL_WIDTH, color=colours["wheel"], opacity=opacity,
@@ -58,7 +58,12 @@ def add_robot_model(
 
 
 class TrailView:
-    """A `PoseTrail` mirrored into viser: one line-segment node per chunk under `name`."""
+    """A `PoseTrail` mirrored into viser: one line-segment node per chunk under `name`.
+
+    Nodes are named by ring slot (chunk id mod `max_chunks`), so the chunk that pushes the
+    oldest one out replaces its node by name: viser keeps a removal message per removed name
+    for late joiners, and unique names would make that record grow with distance driven.
+    """
 
     def __init__(self, server: viser.ViserServer, name: str, colour: tuple[int, int, int],
                  trail: PoseTrail, *, z: float, thickness: float) -> None:
@@ -71,20 +76,24 @@ class TrailView:
         self.root = server.scene.add_frame(name, show_axes=False)
         self.chunk_handles: dict[int, viser.LineSegmentsHandle] = {}
 
+    def node_name(self, chunk_id: int) -> str:
+        """The scene node that draws a chunk."""
+        return f"{self.name}/chunk_{chunk_id % self.trail.max_chunks:04d}"
+
     def sync(self) -> None:
         """Send changed chunks (re-adding a name replaces it) and delete removed ones."""
         changes = self.trail.take_changes()
+        segments = {chunk_id: self.trail.chunk_segments(chunk_id, self.z)
+                    for chunk_id in changes.updated}
+        segments = {chunk_id: s for chunk_id, s in segments.items() if len(s) > 0}
+        reused = {self.node_name(chunk_id) for chunk_id in segments}
         for chunk_id in changes.removed:
             handle = self.chunk_handles.pop(chunk_id, None)
-            if handle is not None:
+            if handle is not None and self.node_name(chunk_id) not in reused:
                 handle.remove()
-        for chunk_id in changes.updated:
-            segments = self.trail.chunk_segments(chunk_id, self.z)
-            if len(segments) == 0:
-                continue
+        for chunk_id, chunk_segments in segments.items():
             self.chunk_handles[chunk_id] = self.server.scene.add_line_segments(
-                f"{self.name}/chunk_{chunk_id:06d}", segments, self.colour,
-                thickness=self.thickness)
+                self.node_name(chunk_id), chunk_segments, self.colour, thickness=self.thickness)
 
 
 class _TrackedPose:
@@ -185,8 +194,9 @@ class RobotScene:
     def _update(self, tracked: _TrackedPose, x: float, y: float, theta: float) -> None:
         _check_finite(x, y, theta)
         with self._lock:
-            tracked.pose = (x, y, theta)
-            tracked.frame_dirty = True
+            if tracked.pose != (x, y, theta):  # a robot at rest costs no scene traffic
+                tracked.pose = (x, y, theta)
+                tracked.frame_dirty = True
             if tracked.trail_view.trail.add(x, y, theta):
                 tracked.trail_dirty = True
             self._send_due(tracked, self._clock(), force=False)

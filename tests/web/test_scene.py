@@ -134,7 +134,7 @@ def test_trail_chunks_reach_viser_and_completed_chunks_are_left_alone(
     assert sorted(view.chunk_handles) == scene.trail.chunk_ids == [0, 1, 2]
     for chunk_id, handle in view.chunk_handles.items():
         np.testing.assert_allclose(handle.points, scene.trail.chunk_segments(chunk_id, view.z))
-        assert scene_node(server, f"/odometry/trail/chunk_{chunk_id:06d}") is handle
+        assert scene_node(server, view.node_name(chunk_id)) is handle
     completed = dict(view.chunk_handles)
     drive_line(scene, clock, 1.25, 3)
     scene.flush()
@@ -150,10 +150,17 @@ def test_trail_length_is_bounded_in_the_scene(
                        trail_factory=lambda: PoseTrail(chunk_size=5, max_chunks=2))
     drive_line(scene, clock, 0.0, 60)
     scene.flush()
+    view = scene.odometry.trail_view
     kept = scene.trail.chunk_ids
-    assert len(kept) == 2 and sorted(scene.odometry.trail_view.chunk_handles) == kept
+    assert len(kept) == 2 and sorted(view.chunk_handles) == kept
     trail_nodes = [n for n in server.scene._handle_from_node_name if "/trail/chunk_" in n]
-    assert sorted(trail_nodes) == [f"/odometry/trail/chunk_{c:06d}" for c in kept]
+    assert sorted(trail_nodes) == sorted(view.node_name(c) for c in kept)
+    for chunk_id, handle in view.chunk_handles.items():
+        assert scene_node(server, view.node_name(chunk_id)) is handle
+        np.testing.assert_allclose(handle.points, scene.trail.chunk_segments(chunk_id, view.z))
+    # viser's replay record for late joiners stays bounded: no removal per dropped chunk.
+    buffered = server._websock_server.get_message_buffer().message_from_id.values()
+    assert sum(type(m).__name__ == "RemoveSceneNodeMessage" for m in buffered) <= 2
 
 
 def test_clear_trail_removes_the_chunks_and_keeps_the_robot(
