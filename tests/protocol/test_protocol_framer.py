@@ -21,7 +21,8 @@ from tests.protocol.protocol_strategies import status
 
 A_MSG, B_MSG, C_MSG = status(0), status(1), status(2)
 D_MSG = Response(result=Result.Error_UART_Overrun, type=MessageType.None_)
-A, B, C, D = (encode(m) for m in (A_MSG, B_MSG, C_MSG, D_MSG))
+OK_MSG = Response(result=Result.Ok)  # what a mode or config request gets: zeros but the type
+A, B, C, D, OK = (encode(m) for m in (A_MSG, B_MSG, C_MSG, D_MSG, OK_MSG))
 GARBAGE = b"\xde\xad\xbe\xef\x55\xaa\x00"
 
 
@@ -46,6 +47,7 @@ class Corruption:
     bytes_discarded: int
     pending: int = 0
     resyncs: int = 0
+    shared_bytes: int = 0
 
 
 CASES = [
@@ -83,6 +85,40 @@ CASES = [
         resyncs=2,
     ),
     Corruption(
+        "lost_zero_at_seam_before_uart_error",
+        A + drop(OK, 30) + D + C,
+        (A_MSG, OK_MSG, D_MSG, C_MSG),
+        1,
+        0,
+        resyncs=1,
+        shared_bytes=1,
+    ),
+    Corruption(
+        "lost_type_byte_of_uart_error",
+        A + drop(D, 0) + C,
+        (A_MSG, D_MSG, C_MSG),
+        1,
+        0,
+        resyncs=1,
+        shared_bytes=1,
+    ),
+    Corruption(
+        "two_lost_zeros_lose_that_frame_only",
+        A + drop(drop(OK, 30), 20) + D + D,
+        (A_MSG, D_MSG, D_MSG),
+        1,
+        39,
+        resyncs=1,
+    ),
+    Corruption(
+        "lost_zero_at_seam_then_garbage",
+        drop(OK, 30) + D[:1] + GARBAGE + C,
+        (OK_MSG, C_MSG),
+        1,
+        7,
+        resyncs=1,
+    ),
+    Corruption(
         "adjacent_damages", A + flip(B, 9) + drop(C, 30) + D, (A_MSG, D_MSG), 1, 81, resyncs=1
     ),
 ]
@@ -98,7 +134,9 @@ def test_corruption_case(case: Corruption, feeder: Feeder) -> None:
     assert reader.bytes_discarded == case.bytes_discarded
     assert reader.resyncs == case.resyncs
     assert reader.pending == case.pending
-    assert reader.frames * 41 + reader.bytes_discarded + reader.pending == len(case.stream)
+    assert reader.shared_bytes == case.shared_bytes
+    consumed = reader.frames * 41 - reader.shared_bytes + reader.bytes_discarded + reader.pending
+    assert consumed == len(case.stream)
 
 
 @pytest.mark.parametrize("offset", range(len(A + B) + 1))

@@ -31,7 +31,8 @@ def assert_every_yield_verifies(reader: FrameReader, stream: bytes, out: list[Me
         assert crc_ok(frame)
         assert frame in stream
     assert reader.frames == len(out)
-    assert reader.frames * 41 + reader.bytes_discarded + reader.pending == len(stream)
+    consumed = reader.frames * 41 - reader.shared_bytes + reader.bytes_discarded + reader.pending
+    assert consumed == len(stream)
     assert reader.pending < 41
 
 
@@ -73,5 +74,5 @@ def test_chunking_changes_nothing(parts: list[bytes | Message], sizes: list[int]
     whole, chunked = FrameReader(), FrameReader()
     expected = [encode(m) for m in whole.feed(stream)]
     assert [encode(m) for m in feed_in_chunks(chunked, stream, sizes)] == expected
-    counters = ("frames", "crc_errors", "resyncs", "bytes_discarded", "pending")
+    counters = ("frames", "crc_errors", "resyncs", "bytes_discarded", "shared_bytes", "pending")
     assert [getattr(chunked, c) for c in counters] == [getattr(whole, c) for c in counters]
