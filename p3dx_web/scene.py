@@ -161,6 +161,7 @@ class RobotScene:
                                                     hint="The emulator's true pose (demo only)")
                                    if self.truth is not None else None)
         self.clear_button.on_click(lambda _event: self.clear_trail())
+        self.follow_checkbox.on_update(lambda _event: self._follow_now())
         trail_box, truth_box = self.trail_checkbox, self.truth_checkbox
         trail_box.on_update(lambda _event: self.set_trail_visible(trail_box.value))
         if truth_box is not None:
@@ -228,6 +229,13 @@ class RobotScene:
                 camera.position = camera.position + offset
             except AssertionError:
                 continue  # this client has not reported its camera yet
+
+    def _follow_now(self) -> None:
+        """On ticking "Follow robot", centre the cameras at once, even on a robot at rest."""
+        with self._lock:
+            pose = self.odometry.pose
+            if self.follow_checkbox.value and pose is not None:
+                self._move_cameras_to(pose[0], pose[1])
 
     def flush(self) -> None:
         """Send any pending robot pose and trail change now, ignoring the rate limits."""

@@ -293,6 +293,9 @@ def test_gui_clear_button_and_follow_checkbox_over_the_websocket(
 
         send(ws, "GuiUpdateMessage", uuid=gui_uuid(scene.follow_checkbox), updates={"value": True})
         wait_until(lambda: scene.follow_robot, "the Follow robot checkbox")
+        last = 19 * 0.05  # ticking the box centres the camera on the robot at rest at once
+        wait_until(lambda: bool(np.allclose(camera.look_at, (last, 0.0, 0.0))), "camera on robot")
+        np.testing.assert_allclose(camera.position, (last - 2.0, -2.0, 2.0))
         scene.update_pose(3.0, 1.0, 0.0)
         scene.flush()
         np.testing.assert_allclose(camera.look_at, (3.0, 1.0, 0.0))
