@@ -1,0 +1,129 @@
+"""WebSockets on a real uvicorn: odometry fan-out at the poll rate, teleop seat and messages."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import pytest
+from websockets.sync.client import ClientConnection, connect
+
+from emulator.transport import EmulatorHandle
+from p3dx_web.settings import Settings
+from protocol import MessageType
+
+from .conftest import live_server, sent, server_settings, wait_for
+
+
+@pytest.fixture
+def settings(board: EmulatorHandle) -> Settings:
+    return server_settings(board)
+
+
+@pytest.fixture
+def base_url(settings: Settings) -> Iterator[str]:
+    with live_server(settings) as url:
+        wait_for(lambda: httpx.get(url + "/api/state").json()["mode"] == "config",
+                 what="config mode")
+        yield url
+
+
+def ws(base_url: str, path: str) -> ClientConnection:
+    return connect(base_url.replace("http", "ws", 1) + path, open_timeout=5, max_queue=None,
+                   close_timeout=2)
+
+
+def next_of_type(socket: ClientConnection, kind: str, timeout: float = 5.0) -> dict[str, Any]:
+    """The next message of the given type (skipping others)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        message: dict[str, Any] = json.loads(socket.recv(timeout=deadline - time.monotonic()))
+        if message.get("type") == kind:
+            return message
+
+
+def to_run(base_url: str) -> None:
+    assert httpx.post(base_url + "/api/mode", json={"mode": "run"}).status_code == 200
+
+
+def test_odometry_arrives_at_about_the_poll_rate(base_url: str) -> None:
+    to_run(base_url)
+    with ws(base_url, "/ws/odometry") as first, ws(base_url, "/ws/odometry") as second:
+        messages = []
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            messages.append(json.loads(first.recv(timeout=2)))
+        other = json.loads(second.recv(timeout=2))
+    # poll_hz is 50: a loaded machine may lose some, but far fewer than half.
+    assert 25 <= len(messages) <= 60
+    seqs = [m["seq"] for m in messages]
+    assert seqs == sorted(seqs)
+    assert set(messages[0]) >= {"stamp", "pose", "twist", "ticks", "delta_ms", "command"}
+    assert messages[0]["command"] == {"linear": 0.0, "angular": 0.0,
+                                      "source": messages[0]["command"]["source"]}
+    assert "pose" in other
+
+
+def test_teleop_first_drives_second_watches_and_takes_over(base_url: str) -> None:
+    with ws(base_url, "/ws/teleop") as a:
+        state_a = next_of_type(a, "state")
+        assert state_a["you_drive"] is True and state_a["mode"] == "config"
+        with ws(base_url, "/ws/teleop") as b:
+            state_b = next_of_type(b, "state")
+            assert state_b["you_drive"] is False and state_b["driver"] == state_a["you"]
+            b.send(json.dumps({"linear": 0.1, "angular": 0.0}))
+            assert "driving" in next_of_type(b, "error")["message"]
+            b.send(json.dumps({"type": "take_over"}))
+            told = next_of_type(a, "state")
+            while told["driver"] != state_b["you"]:
+                told = next_of_type(a, "state")
+            assert told["you_drive"] is False
+            assert httpx.get(base_url + "/api/state").json()["driver"] == state_b["you"]
+
+
+BAD_MESSAGES = ["not json", "[1, 2]", '{"linear": NaN, "angular": 0}', '{"linear": 1e400, '
+                '"angular": 0}', '{"linear": "fast", "angular": 0}', '{"linear": 0.1}',
+                '{"linear": 0.9, "angular": 0}', '{"type": "take_over", "x": 1}', "x" * 5000]
+
+
+def test_bad_teleop_messages_get_an_error_and_change_nothing(
+    base_url: str, board: EmulatorHandle
+) -> None:
+    to_run(base_url)
+    with ws(base_url, "/ws/teleop") as socket:
+        next_of_type(socket, "state")
+        for text in BAD_MESSAGES:
+            socket.send(text)
+            assert next_of_type(socket, "error")["message"]
+        socket.send(b"\x01\x02")
+        assert "binary" in next_of_type(socket, "error")["message"]
+    moving = [m for m in sent(board, MessageType.Run_SetVelocity) if (m.linear, m.angular) != (0, 0)]
+    assert moving == []
+
+
+def test_teleop_outside_run_is_refused(base_url: str, board: EmulatorHandle) -> None:
+    with ws(base_url, "/ws/teleop") as socket:
+        next_of_type(socket, "state")
+        socket.send(json.dumps({"linear": 0.2, "angular": 0.0}))
+        assert "Run" in next_of_type(socket, "error")["message"]
+    assert sent(board, MessageType.Run_SetVelocity)[-1].linear == 0.0
+
+
+def test_teleop_drives_and_state_follows_emergency(base_url: str, board: EmulatorHandle) -> None:
+    to_run(base_url)
+    with ws(base_url, "/ws/teleop") as socket:
+        assert next_of_type(socket, "state")["mode"] == "run"
+        for _ in range(10):
+            socket.send(json.dumps({"linear": 0.3, "angular": 0.0}))
+            time.sleep(0.05)
+        assert board.emulator.setpoints[0] > 0.0
+        assert httpx.get(base_url + "/api/state").json()["command"]["source"] == "teleop"
+        httpx.post(base_url + "/api/emergency", json={"active": True})
+        state = next_of_type(socket, "state")
+        while not state["emergency"]:
+            state = next_of_type(socket, "state")
+        socket.send(json.dumps({"linear": 0.3, "angular": 0.0}))
+        assert "emergency" in next_of_type(socket, "error")["message"]
