@@ -142,7 +142,7 @@ def crc_ok(frame: bytes) -> bool:
     return len(frame) == FRAME_SIZE and crc_field(frame) == frame_crc(frame)
 
 
-def decode(frame: bytes, *, verify_crc: bool = True) -> Message:
+def decode(frame: bytes | bytearray | memoryview, *, verify_crc: bool = True) -> Message:
     """Decode one 41-byte frame into its message; ProtocolError subclasses on bad frames."""
     if len(frame) != FRAME_SIZE:
         raise FrameLengthError(f"a frame is {FRAME_SIZE} bytes, got {len(frame)}")
