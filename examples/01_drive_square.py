@@ -5,6 +5,8 @@
 
 Velocity commands hold for the server's command timeout (0.5 s), so they are renewed
 every 0.1 s; when this program stops renewing, the server stops the robot by itself.
+Each side ends when the odometry says it is long enough, each corner when the heading
+has turned 90° (the server ramps accelerations, so timing alone would come up short).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import threading
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Callable
 from typing import Any
 
 from websockets.sync.client import connect
@@ -43,10 +46,12 @@ class Api:
         except urllib.error.HTTPError as exc:
             return exc.code, json.load(exc)
 
-    def hold(self, linear: float, angular: float, seconds: float) -> None:
-        """Command a velocity for seconds, renewing it faster than the timeout."""
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
+    def hold(self, linear: float, angular: float, done: Callable[[], bool]) -> None:
+        """Command a velocity until done(), renewing it faster than the timeout."""
+        end = time.monotonic() + 30.0
+        while not done():
+            if time.monotonic() > end:
+                raise SystemExit("no progress in 30 s: is the robot configured to move?")
             command = {"linear": linear, "angular": angular}
             status, body = self.call("POST", "/api/velocity", command)
             if status != 200:
@@ -54,8 +59,16 @@ class Api:
             time.sleep(RENEW_PERIOD)
 
 
-def print_odometry(ws_url: str, stop: threading.Event) -> None:
-    """Print the pose from /ws/odometry twice a second until stop is set."""
+class Odometry:
+    """The latest pose from /ws/odometry (x, y, theta)."""
+
+    def __init__(self) -> None:
+        self.pose: tuple[float, float, float] | None = None
+        self.arrived = threading.Event()
+
+
+def print_odometry(ws_url: str, odometry: Odometry, stop: threading.Event) -> None:
+    """Keep the latest pose and print it twice a second until stop is set."""
     with connect(ws_url) as socket:
         last = 0.0
         while not stop.is_set():
@@ -63,11 +76,25 @@ def print_odometry(ws_url: str, stop: threading.Event) -> None:
                 message = json.loads(socket.recv(timeout=0.5))
             except TimeoutError:
                 continue
+            pose = message["pose"]
+            odometry.pose = (pose["x"], pose["y"], pose["theta"])
+            odometry.arrived.set()
             if time.monotonic() - last >= 0.5:
                 last = time.monotonic()
                 pose = message["pose"]
                 print(f"odometry seq={message['seq']:6d} x={pose['x']:+.3f} m "
                       f"y={pose['y']:+.3f} m θ={math.degrees(pose['theta']):+7.1f}°", flush=True)
+
+
+def pose_now(odometry: Odometry) -> tuple[float, float, float]:
+    """The latest pose (there is one: main waits for the first)."""
+    assert odometry.pose is not None
+    return odometry.pose
+
+
+def angle_left(theta: float, goal: float) -> float:
+    """How far (rad, signed, in (-π, π]) the heading still has to turn CCW to reach goal."""
+    return math.atan2(math.sin(goal - theta), math.cos(goal - theta))
 
 
 def main() -> int:
@@ -90,13 +117,25 @@ def main() -> int:
     if args.token:
         ws_url += f"?token={args.token}"
     stop = threading.Event()
-    printer = threading.Thread(target=print_odometry, args=(ws_url, stop), daemon=True)
+    odometry = Odometry()
+    printer = threading.Thread(target=print_odometry, args=(ws_url, odometry, stop), daemon=True)
     printer.start()
+    if not odometry.arrived.wait(5.0):
+        raise SystemExit("no odometry from the WebSocket")
     try:
         for corner in range(4):
             print(f"side {corner + 1}", flush=True)
-            api.hold(args.speed, 0.0, args.side / args.speed)
-            api.hold(0.0, args.turn_rate, (math.pi / 2) / args.turn_rate)
+            x0, y0, theta0 = pose_now(odometry)
+            start, goal = (x0, y0), theta0 + math.pi / 2
+
+            def side_done(start: tuple[float, float] = start) -> bool:
+                return math.dist(pose_now(odometry)[:2], start) >= args.side
+
+            def corner_done(goal: float = goal) -> bool:
+                return angle_left(pose_now(odometry)[2], goal) <= 0.0
+
+            api.hold(args.speed, 0.0, side_done)
+            api.hold(0.0, args.turn_rate, corner_done)
     finally:
         api.call("POST", "/api/velocity", {"linear": 0.0, "angular": 0.0})
         stop.set()
