@@ -1,7 +1,6 @@
 """`RobotLink`: the one thread that owns the serial port, one request in flight at a time.
 
-Errors (whose fault): `LinkError` → `LinkClosed` (the port is down: local, 503) and
-`LinkTimeout` (the board did not answer: remote, 504).
+Errors (in `wire.py`): `LinkError` → `LinkClosed` (port down, 503), `LinkTimeout` (504).
 
 What goes out next, in order: emergency requests; mode and config requests; the latest
 velocity (one slot, newer replaces older); the poll at `poll_hz` (Run_SetVelocity from the
@@ -29,49 +28,20 @@ import serial
 from protocol import (
     ConfigLed,
     EmergencyBegin,
-    FrameReader,
-    MessageType,
     Request,
     Response,
     Result,
     RunGetStatus,
     RunSetVelocity,
-    encode,
 )
 
 from .command import Twist
 from .mode import STATUS_TYPES, Followup, ModeTracker, RobotMode
+from .wire import FramedPort, LinkClosed, LinkError, LinkStats, LinkTimeout
+
+__all__ = ["LinkClosed", "LinkError", "LinkStats", "LinkTimeout", "RobotLink"]
 
 FIRMWARE_DEFAULT_LED = ConfigLed(11.5, 12.5, 0.05, 200)
-_FILLER = b"\x00"
-_MAX_FILLERS = 41
-
-
-class LinkError(Exception):
-    """The link could not carry a request."""
-
-
-class LinkClosed(LinkError):
-    """The serial port is not open (unplugged, not there yet, or the server is stopping)."""
-
-
-class LinkTimeout(LinkError):
-    """The board sent no answer within the transaction timeout."""
-
-
-@dataclass
-class LinkStats:
-    """Counters of the link since start-up; rtt_ms is an EWMA of answered transactions."""
-
-    tx_frames: int = 0
-    rx_frames: int = 0
-    crc_errors: int = 0
-    timeouts: int = 0
-    resyncs: int = 0
-    realigns: int = 0
-    faults: int = 0
-    reconnects: int = 0
-    rtt_ms: float | None = None
 
 
 @dataclass
@@ -112,8 +82,7 @@ class RobotLink:
         """True once the link-up sequence (e-stop, zero probe, profile) has run."""
         self.estop_latched = False
         self.probe_led = FIRMWARE_DEFAULT_LED
-        self._port: serial.SerialBase | None = None
-        self._reader = FrameReader()
+        self._wire: FramedPort | None = None
         self._cond = threading.Condition()
         self._urgent: deque[_Job] = deque()
         self._requests: deque[_Job] = deque()
@@ -121,7 +90,6 @@ class RobotLink:
         self._next_poll = 0.0
         self._paused = False
         self._stopping = False
-        self._crc_streak = 0
         self.velocity_provider: VelocityProvider | None = None
         self._odometry_listeners: list[OdometryListener] = []
         self._result_listeners: list[ResultListener] = []
@@ -190,7 +158,7 @@ class RobotLink:
     def _run(self) -> None:
         backoff = 0.05
         while not self._stopping:
-            if self._port is None:
+            if self._wire is None:
                 if not self._open():
                     with self._cond:
                         self._cond.wait(backoff)
@@ -209,16 +177,15 @@ class RobotLink:
 
     def _open(self) -> bool:
         try:
-            self._port = serial.serial_for_url(
+            port = serial.serial_for_url(
                 self.url, baudrate=self._baudrate, timeout=0.005, write_timeout=1.0
             )
         except (serial.SerialException, OSError, ValueError):
-            self._port = None
             return False
+        self._wire = FramedPort(port, crc=self._crc, timeout=self._timeout, stats=self.stats)
         return True
 
     def _link_up(self) -> None:
-        self._reader.clear()
         self.tracker.reset()
         with self._cond:
             self.connected = True
@@ -230,10 +197,9 @@ class RobotLink:
         self._next_poll = time.monotonic() + self._period
 
     def _link_down(self, exc: BaseException) -> None:
-        port, self._port = self._port, None
-        if port is not None:
-            with contextlib.suppress(serial.SerialException, OSError):
-                port.close()
+        wire, self._wire = self._wire, None
+        if wire is not None:
+            wire.close()
         with self._cond:
             was_connected = self.connected
             self.connected = self.ready = False
@@ -258,14 +224,12 @@ class RobotLink:
             self._velocity = None
         for job in jobs:
             _fail(job, LinkClosed("the server is stopping"))
-        if self._port is not None:
-            try:
-                if self.connected and self.mode in (RobotMode.RUN, RobotMode.UNKNOWN):
+        if self._wire is not None:
+            if self.connected and self.mode in (RobotMode.RUN, RobotMode.UNKNOWN):
+                with contextlib.suppress(serial.SerialException, OSError):
                     self._transact(RunSetVelocity(0.0, 0.0))
-                self._port.close()
-            except (serial.SerialException, OSError):
-                pass
-            self._port = None
+            self._wire.close()
+            self._wire = None
         self.connected = False
 
     def _next_job(self) -> _Job | None:
@@ -335,33 +299,11 @@ class RobotLink:
             followup = self.tracker.observe(probe.type, self._transact(probe))
 
     def _transact(self, request: Request) -> Response | None:
-        """One request → one answer (None after a timeout, with the board realigned)."""
-        assert self._port is not None
-        port = self._port
-        self._absorb(port.read(port.in_waiting) if port.in_waiting else b"")
-        port.write(encode(request, crc=self._crc))
-        self.stats.tx_frames += 1
-        sent = time.monotonic()
-        answer = self._await_answer(port, sent + self._timeout)
+        """One request → one answer through the port (None after a timeout)."""
+        assert self._wire is not None
+        answer = self._wire.transact(request)
         if answer is None:
-            self.stats.timeouts += 1
-            self._drain(port)
-            self._realign(port)
             return None
-        rtt = (time.monotonic() - sent) * 1000.0
-        previous = self.stats.rtt_ms
-        self.stats.rtt_ms = rtt if previous is None else 0.9 * previous + 0.1 * rtt
-        self._after_answer(request, answer)
-        return answer
-
-    def _after_answer(self, request: Request, answer: Response) -> None:
-        if int(answer.result) == Result.Error_UART_Crc:
-            self._crc_streak += 1
-            if self._crc_streak >= 2:
-                self._crc_streak = 0
-                self._realign(self._port)
-        else:
-            self._crc_streak = 0
         if isinstance(request, ConfigLed) and answer.result == Result.Ok:
             self.probe_led = request
         for result_listener in self._result_listeners:
@@ -370,53 +312,7 @@ class RobotLink:
             stamp = time.time()
             for listener in self._odometry_listeners:
                 listener(answer, stamp)
-
-    def _await_answer(self, port: serial.SerialBase, deadline: float) -> Response | None:
-        while True:
-            want = max(1, 41 - self._reader.pending)
-            data = port.read(want)
-            for message in self._absorb(data):
-                return message
-            if time.monotonic() >= deadline:
-                return None
-
-    def _absorb(self, data: bytes) -> list[Response]:
-        """Feed bytes to the framer; count; set unsolicited fault frames aside."""
-        if not data:
-            return []
-        answers: list[Response] = []
-        for message in self._reader.feed(data):
-            assert isinstance(message, Response)
-            self.stats.rx_frames += 1
-            fault = message.result == Result.Error_FaultPinTriggered
-            if fault and message.type is MessageType.Response:
-                self.stats.faults += 1
-                continue
-            answers.append(message)
-        self.stats.crc_errors = self._reader.crc_errors
-        self.stats.resyncs = self._reader.resyncs
-        return answers
-
-    def _drain(self, port: serial.SerialBase) -> None:
-        time.sleep(self._timeout)
-        if port.in_waiting:
-            self._absorb(port.read(port.in_waiting))
-        self._reader.clear()
-
-    def _realign(self, port: serial.SerialBase | None) -> None:
-        """Send single filler bytes until one draws an answer: the board's window is aligned."""
-        if port is None:
-            return
-        self.stats.realigns += 1
-        for _ in range(_MAX_FILLERS):
-            port.write(_FILLER)
-            deadline = time.monotonic() + self._timeout
-            while time.monotonic() < deadline:
-                if port.read(max(1, port.in_waiting)):
-                    time.sleep(self._timeout / 2)
-                    self._absorb(port.read(port.in_waiting) if port.in_waiting else b"")
-                    self._reader.clear()
-                    return
+        return answer
 
     def _notify_state(self) -> None:
         for listener in self._state_listeners:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 import math
 import threading
 import time
@@ -41,6 +42,7 @@ FIRMWARE_DEFAULT_ROBOT = ConfigRobot(0.3, 0.2 * math.pi, 0.2 * math.pi, 19150, 1
 FIRMWARE_DEFAULT_PID = ConfigPid(*(PidConstants(0.1, 0.1, 0.1),) * 3)
 FIRMWARE_DEFAULT_LED = ConfigLed(11.5, 12.5, 0.05, 200)
 ODOMETRY_QUEUE_SIZE = 16
+log = logging.getLogger(__name__)
 
 
 class CommandRefused(Exception):
@@ -138,7 +140,7 @@ class RobotController:
             self.arbiter.release(source)
             twist = self.arbiter.step(now)
         if self.link.connected and self.mode is RobotMode.RUN:
-            self._push(twist)
+            self._push(twist).add_done_callback(_consume)
 
     def _push(self, twist: Twist | None) -> asyncio.Future[Response]:
         if twist is None:
@@ -221,7 +223,10 @@ class RobotController:
             queue.put_nowait(encoded)
         pose = message["pose"]
         for listener in self._pose_listeners:
-            listener(pose["x"], pose["y"], pose["theta"])
+            try:
+                listener(pose["x"], pose["y"], pose["theta"])
+            except Exception:  # the scene must never stop the odometry stream
+                log.exception("pose listener failed")
 
     def subscribe_odometry(self) -> asyncio.Queue[str]:
         """A bounded queue of encoded odometry messages (the oldest dropped when full)."""
@@ -232,6 +237,17 @@ class RobotController:
     def unsubscribe_odometry(self, queue: asyncio.Queue[str]) -> None:
         """Stop feeding queue."""
         self._odometry_queues.discard(queue)
+
+
+def _consume(future: asyncio.Future[Response]) -> None:
+    """Retrieve a fire-and-forget command's outcome (a link error is already in the state)."""
+    if not future.cancelled():
+        future.exception()
+
+
+def consume(future: asyncio.Future[Response]) -> None:
+    """Mark future as fire-and-forget: its failure is not an unhandled error."""
+    future.add_done_callback(_consume)
 
 
 def odometry_json(status: Response, stamp: float, seq: int) -> dict[str, Any]:

@@ -16,7 +16,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from pydantic import ValidationError
 
 from .command import TELEOP, DriverSeat
-from .robot import CommandRefused, RobotController
+from .robot import CommandRefused, RobotController, consume
 from .schemas import VelocityRequest
 
 router = APIRouter(tags=["websocket"])
@@ -126,7 +126,7 @@ class TeleopHub:
             return (f"beyond the server limits ({settings.max_linear} m/s, "
                     f"{settings.max_angular} rad/s)")
         try:
-            self.controller.command(TELEOP, command.linear, command.angular)
+            consume(self.controller.command(TELEOP, command.linear, command.angular))
         except CommandRefused as exc:
             return str(exc)
         return None
