@@ -1,0 +1,81 @@
+"""RobotLink on its own: a TCP URL, a damaged line, and unsolicited fault frames."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
+from emulator.transport import EmulatorHandle, serve_pty, serve_tcp
+from p3dx_web.command import Twist
+from p3dx_web.link import LinkClosed, RobotLink
+from p3dx_web.mode import RobotMode
+from p3dx_web.profile import load_requests
+from protocol import ModeChangeRun, Response, Result
+
+from .conftest import wait_for
+
+
+@pytest.fixture
+def tcp_board() -> Iterator[EmulatorHandle]:
+    handle = serve_tcp(emulator=Emulator(EmulatorConfig(watchdog_ms=2000)))
+    yield handle
+    handle.close()
+
+
+def started(url: str) -> RobotLink:
+    link = RobotLink(url, profile=load_requests(DEMO_PROFILE_PATH))
+    link.start()
+    wait_for(lambda: link.ready, what="link up")
+    return link
+
+
+def test_tcp_url_learns_config_and_pushes_the_profile(tcp_board: EmulatorHandle) -> None:
+    assert tcp_board.url.startswith("socket://127.0.0.1:")
+    link = started(tcp_board.url)
+    try:
+        assert link.mode is RobotMode.CONFIG
+        answer = link.submit(ModeChangeRun()).result(timeout=5)
+        assert answer.result == Result.Ok and link.mode is RobotMode.RUN
+        statuses: list[Response] = []
+        link.add_odometry_listener(lambda status, stamp: statuses.append(status))
+        link.set_velocity(Twist(0.2, 0.0)).result(timeout=5)
+        wait_for(lambda: len(statuses) > 5, what="polls")
+    finally:
+        link.close()
+    assert tcp_board.emulator.setpoints == (0.0, 0.0)  # close() commanded zero in Run
+    assert link.submit(ModeChangeRun()).exception(timeout=1).__class__ is LinkClosed
+
+
+def test_damaged_line_is_counted_and_the_link_keeps_going() -> None:
+    handle = serve_pty(drop_rate=0.002, corrupt_rate=0.002, seed=7)
+    link = started(handle.url)
+    try:
+        link.submit(ModeChangeRun()).result(timeout=5)
+        wait_for(lambda: link.stats.timeouts + link.stats.crc_errors >= 3, timeout=30,
+                 what="some damage")
+        before = link.stats.rx_frames
+        time.sleep(0.3)
+        assert link.stats.rx_frames > before
+        handle.set_faults(drop_rate=0.0, corrupt_rate=0.0)
+        wait_for(lambda: link.mode is RobotMode.RUN, timeout=10, what="run after the damage")
+    finally:
+        link.close()
+        handle.close()
+    assert link.stats.tx_frames > link.stats.timeouts
+
+
+def test_unsolicited_fault_frame_is_counted_not_taken_as_an_answer(
+    tcp_board: EmulatorHandle,
+) -> None:
+    link = started(tcp_board.url)
+    try:
+        link.submit(ModeChangeRun()).result(timeout=5)
+        with tcp_board.lock:
+            tcp_board.emulator.trigger_motor_fault()
+        wait_for(lambda: link.stats.faults == 1, what="the fault frame")
+        assert link.connected
+    finally:
+        link.close()
