@@ -12,7 +12,7 @@ from pydantic import ValidationError
 
 from .access import generate_token, is_loopback_host
 from .app import create_app
-from .profile import ProfileError
+from .profile import ProfileError, load_requests
 from .settings import Settings
 
 
@@ -60,8 +60,10 @@ def ready_line(settings: Settings, port: int) -> str:
     return f"p3dx-web: dashboard at http://{host}:{port}/{query}"
 
 
-async def serve(settings: Settings) -> None:
-    """Run uvicorn until Ctrl-C/SIGTERM; the lifespan then zeroes the robot and stops all."""
+async def serve(settings: Settings) -> bool:
+    """Run uvicorn until Ctrl-C/SIGTERM (the lifespan then zeroes the robot and stops all).
+
+    Return False if it never started (port taken, lifespan failed)."""
     config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
                             log_level="warning", lifespan="on")
     server = uvicorn.Server(config)
@@ -72,10 +74,11 @@ async def serve(settings: Settings) -> None:
         port = server.servers[0].sockets[0].getsockname()[1]
         print(ready_line(settings, port), flush=True)
     await task
+    return bool(server.started)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: exit 2 on bad settings, 1 if the server could not start."""
+    """Entry point: exit 2 on bad settings or profile, 1 if the server could not start."""
     try:
         settings = settings_from_args(argv)
     except ValidationError as exc:
@@ -84,10 +87,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"p3dx-web: bad settings: {messages}", file=sys.stderr)
         return 2
     try:
-        asyncio.run(serve(settings))
+        if settings.profile is not None:
+            load_requests(settings.profile)  # a bad profile stops us here, clearly
+        started = asyncio.run(serve(settings))
     except ProfileError as exc:
         print(f"p3dx-web: {exc}", file=sys.stderr)
-        return 1
+        return 2
     except KeyboardInterrupt:
-        pass
-    return 0
+        return 0
+    return 0 if started else 1

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from pydantic import ValidationError
 
+from emulator import DEMO_PROFILE_PATH
 from emulator.transport import EmulatorHandle
 from p3dx_web.cli import main, ready_line, settings_from_args
 from p3dx_web.settings import Settings
@@ -54,3 +57,10 @@ def test_crc_off_sends_the_skip_value(board: EmulatorHandle) -> None:
         with board.lock:
             frames = [f.raw for f in board.emulator.received]
     assert frames and all(crc_field(raw) == CRC_SKIP for raw in frames)
+
+
+def test_cli_refuses_a_bad_profile(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    profile = tmp_path / "bad.toml"
+    profile.write_text(DEMO_PROFILE_PATH.read_text().replace("baseline = ", "baseline = -"))
+    assert main(["--profile", str(profile), "--no-viser"]) == 2
+    assert "baseline" in capsys.readouterr().err
