@@ -1,16 +1,117 @@
-"""`p3dx-emulator`: run the emulated board behind a pty or a TCP port (stub until its issue lands)."""
+"""`p3dx-emulator`: run the emulated Pioneer-3DX board behind a pty or a TCP port."""
 
 from __future__ import annotations
 
 import argparse
+import signal
+import sys
+import threading
+import tomllib
+from typing import Any
+
+from .board import Emulator
+from .config import EmulatorConfig
+from .transport import EmulatorHandle, serve_pty, serve_tcp
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    """HOST:PORT for --tcp."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def _rate(text: str) -> float:
+    """A probability for --drop-rate / --corrupt-rate."""
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"a rate is in [0, 1], got {text}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
-    return argparse.ArgumentParser(prog="p3dx-emulator", description=__doc__)
+    parser = argparse.ArgumentParser(prog="p3dx-emulator", description=__doc__)
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal")
+    where.add_argument("--tcp", type=_host_port, metavar="HOST:PORT", help="listen on TCP")
+    parser.add_argument("--link", metavar="PATH", help="with --pty: make PATH a symlink to it")
+    parser.add_argument("--baud", type=int, help="pace each direction to this baud rate")
+    parser.add_argument("--drop-rate", type=_rate, default=0.0, help="per-byte drop probability")
+    parser.add_argument("--corrupt-rate", type=_rate, default=0.0, help="per-byte bit-flip rate")
+    parser.add_argument("--seed", type=int, help="seed for faults and wheel slip")
+    parser.add_argument("--profile", metavar="TOML",
+                        help="the physical robot: an [emulator] table of EmulatorConfig fields, "
+                             "or a [robot] table (firmware field names) taken as the true geometry")
+    parser.add_argument("--true-baseline", type=float, metavar="M")
+    parser.add_argument("--true-wheel-circumference-left", type=float, metavar="M")
+    parser.add_argument("--true-wheel-circumference-right", type=float, metavar="M")
+    parser.add_argument("--control-hz", type=float)
+    parser.add_argument("--slip-noise", type=float)
+    return parser
+
+
+def _profile_values(path: str) -> dict[str, Any]:
+    """EmulatorConfig fields from a profile file."""
+    with open(path, "rb") as handle:
+        data = tomllib.load(handle)
+    if isinstance(data.get("emulator"), dict):
+        return dict(data["emulator"])
+    robot = data.get("robot")
+    if not isinstance(robot, dict):
+        raise ValueError(f"{path}: neither an [emulator] nor a [robot] table")
+    mapping = {
+        "baseline": "true_baseline",
+        "wheel_circumference_left": "true_wheel_circumference_left",
+        "wheel_circumference_right": "true_wheel_circumference_right",
+        "ticks_per_revolution_left": "true_ticks_per_revolution",
+    }
+    return {mapping[key]: value for key, value in robot.items() if key in mapping}
+
+
+def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
+    """The EmulatorConfig the flags describe (flags override the profile)."""
+    values: dict[str, Any] = _profile_values(args.profile) if args.profile else {}
+    for name in ("true_baseline", "true_wheel_circumference_left",
+                 "true_wheel_circumference_right", "control_hz", "slip_noise", "seed"):
+        if getattr(args, name) is not None:
+            values[name] = getattr(args, name)
+    return EmulatorConfig.from_mapping(values)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point."""
-    build_parser().parse_args(argv)
+    """Serve until SIGINT or SIGTERM."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        emulator = Emulator(config_from_args(args))
+        faults = {"baud": args.baud, "drop_rate": args.drop_rate,
+                  "corrupt_rate": args.corrupt_rate, "seed": args.seed}
+        handle: EmulatorHandle
+        if args.pty:
+            handle = serve_pty(emulator, link=args.link, **faults)
+            ready = f"p3dx-emulator: serial port {handle.url}"
+        else:
+            if args.link:
+                parser.error("--link goes with --pty")
+            host, port = args.tcp
+            handle = serve_tcp(host, port, emulator, **faults)
+            ready = f"p3dx-emulator: listening on {handle.url}"
+    except (OSError, ValueError) as exc:
+        print(f"p3dx-emulator: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    with handle:
+        print(ready, flush=True)
+        while not stop.wait(0.5):
+            if handle.error is not None:
+                print(f"p3dx-emulator: transport failed: {handle.error}", file=sys.stderr)
+                return 1
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,54 @@
+"""Robot profiles in TOML (robot, pid, led sections with the firmware's field names)."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from protocol import ConfigLed, ConfigPid, ConfigRobot, PidConstants
+
+DEMO_PROFILE_PATH = Path(__file__).with_name("profiles") / "demo.toml"
+"""Gains that move the emulated robot (0.3 m/s tracks within about 5 %), true geometry."""
+
+
+@dataclass(frozen=True)
+class Profile:
+    """What a host configures before driving, as the three Config messages."""
+
+    robot: ConfigRobot
+    pid: ConfigPid
+    led: ConfigLed
+
+
+def _section(data: dict[str, Any], name: str) -> dict[str, Any]:
+    """One table of the profile, or a ValueError naming what is missing."""
+    table = data.get(name)
+    if not isinstance(table, dict):
+        raise ValueError(f"profile has no [{name}] table")
+    return table
+
+
+def _build(kind: type, table: dict[str, Any], where: str) -> Any:
+    """kind(**table), with a ValueError that names the table on missing or unknown fields."""
+    try:
+        return kind(**table)
+    except TypeError as exc:
+        raise ValueError(f"profile [{where}]: {exc}") from exc
+
+
+def load_profile(path: str | Path = DEMO_PROFILE_PATH) -> Profile:
+    """Read a profile file; ValueError on a missing table or field."""
+    with open(path, "rb") as handle:
+        data = tomllib.load(handle)
+    pid_table = _section(data, "pid")
+    gains = {
+        side: _build(PidConstants, _section(pid_table, side), f"pid.{side}")
+        for side in ("left", "right", "cross")
+    }
+    return Profile(
+        robot=_build(ConfigRobot, _section(data, "robot"), "robot"),
+        pid=ConfigPid(**gains),
+        led=_build(ConfigLed, _section(data, "led"), "led"),
+    )
