@@ -1,0 +1,164 @@
+"""Test rigs the benchmarks share: a time-stamping emulator, a live server, a demo process."""
+
+from __future__ import annotations
+
+import os
+import re
+import selectors
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Self
+
+from emulator import Emulator, EmulatorConfig
+from protocol import Message
+
+ROOT = Path(__file__).resolve().parents[1]
+READY = re.compile(r"p3dx-web: dashboard at (http://127\.0\.0\.1:\d+/)")
+CLI = "from p3dx_web.cli import main; raise SystemExit(main())"
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+
+
+class StampedEmulator(Emulator):
+    """The real emulator, also noting `time.perf_counter()` when each window's first byte came."""
+
+    def __init__(self, config: EmulatorConfig | None = None) -> None:
+        super().__init__(config)
+        self.arrivals: list[tuple[float, Message | None]] = []
+        """(perf_counter of the window's first byte, decoded message); append-only."""
+        self._window_start = 0.0
+        self._chunk_stamp = 0.0
+        self._windows_in_chunk = 0
+        handle_window = self.firmware.handle_window
+
+        def stamped(window: bytes, now_ms: int) -> tuple[bytes, Message | None]:
+            frame, message = handle_window(window, now_ms)
+            first = self._windows_in_chunk == 0
+            self.arrivals.append((self._window_start if first else self._chunk_stamp, message))
+            self._windows_in_chunk += 1
+            return frame, message
+
+        self.firmware.handle_window = stamped  # type: ignore[method-assign]
+
+    def feed(self, data: bytes) -> bytes:
+        """Stamp, then hand the bytes to the firmware unchanged."""
+        self._chunk_stamp = time.perf_counter()
+        self._windows_in_chunk = 0
+        if self.pending_bytes == 0:
+            self._window_start = self._chunk_stamp
+        out = super().feed(data)
+        if self._windows_in_chunk and self.pending_bytes:
+            self._window_start = self._chunk_stamp
+        return out
+
+
+def wait_for(predicate: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
+    """Poll predicate until truthy; RuntimeError after timeout."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"bench: timed out waiting for {what}")
+        time.sleep(0.005)
+
+
+@contextmanager
+def live_server(settings: Any) -> Iterator[tuple[str, Any]]:
+    """The real app under uvicorn on 127.0.0.1 (free port) in a thread; yields (url, app)."""
+    import uvicorn
+
+    from p3dx_web.app import create_app
+
+    app = create_app(settings)
+    config = uvicorn.Config(app, host="127.0.0.1", port=0, log_level="warning")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, name="bench-uvicorn", daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: server.started, timeout=30.0, what="uvicorn to start")
+        port = server.servers[0].sockets[0].getsockname()[1]
+        yield f"http://127.0.0.1:{port}", app
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10.0)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port: int = probe.getsockname()[1]
+        return port
+
+
+class ChildProcess:
+    """A Python child process of the bench (stdout piped); ended by its PID."""
+
+    def __init__(self, args: list[str]) -> None:
+        self.started = time.perf_counter()
+        self.process = subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE,
+                                        text=True, cwd=ROOT)
+
+    def cpu_seconds(self) -> float:
+        """User + system CPU the process has used so far."""
+        fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+    def memory_kib(self) -> dict[str, int]:
+        """VmRSS and VmHWM (peak) in KiB."""
+        found: dict[str, int] = {}
+        for line in Path(f"/proc/{self.process.pid}/status").read_text().splitlines():
+            key = line.split(":", 1)[0]
+            if key in ("VmRSS", "VmHWM"):
+                found[key] = int(line.split()[1])
+        return found
+
+    def close(self) -> None:
+        """SIGTERM, then SIGKILL if it lingers; always reaped."""
+        if self.process.poll() is None:
+            os.kill(self.process.pid, signal.SIGTERM)
+            try:
+                self.process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.kill(self.process.pid, signal.SIGKILL)
+        self.process.wait(timeout=10)
+        if self.process.stdout is not None:
+            self.process.stdout.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+
+class DemoProcess(ChildProcess):
+    """`p3dx-web --demo` as a child process on free ports (port 0: the server picks)."""
+
+    def __init__(self, *extra: str, viser: bool = True, port: int = 0) -> None:
+        args = ["-c", CLI, "--demo", "--port", str(port), *extra]
+        args += ["--viser-port", str(free_port())] if viser else ["--no-viser"]
+        super().__init__(args)
+        self.url = ""
+
+    def wait_ready(self, timeout: float = 60.0) -> str:
+        """The dashboard URL from the ready line."""
+        stdout = self.process.stdout
+        assert stdout is not None
+        with selectors.DefaultSelector() as selector:
+            selector.register(stdout, selectors.EVENT_READ)
+            if not selector.select(timeout):
+                raise RuntimeError("bench: no ready line from p3dx-web --demo")
+        match = READY.search(stdout.readline())
+        if not match:
+            raise RuntimeError("bench: p3dx-web --demo printed no dashboard URL")
+        self.url = match.group(1).rstrip("/")
+        return self.url
