@@ -15,7 +15,7 @@ import serial
 
 from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig, load_profile
 from emulator.transport import serve_pty
-from protocol import FRAME_SIZE, ModeChangeRun, RunGetStatus, RunSetVelocity, encode
+from protocol import FRAME_SIZE, Message, ModeChangeRun, RunGetStatus, RunSetVelocity, encode
 
 from .common import Row, percentile
 
@@ -25,7 +25,7 @@ def _driving_board(config: EmulatorConfig | None = None) -> Emulator:
     board = Emulator(config or EmulatorConfig(watchdog_ms=600_000))
     try:
         profile = load_profile(DEMO_PROFILE_PATH)
-        requests = [profile.robot, profile.pid, profile.led]
+        requests: list[Message] = [profile.robot, profile.pid, profile.led]
     except OSError:  # no demo profile: the firmware's defaults still run the same loop
         requests = []
     for request in [*requests, ModeChangeRun(), RunSetVelocity(0.4, 0.5)]:
