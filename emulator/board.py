@@ -75,7 +75,7 @@ class Emulator:
                 self._next_watchdog_ns += self._watchdog_period_ns
                 self.firmware.watchdog_check(self._now_ms)
             if due == self._next_led_ns:
-                self._next_led_ns = due + self._led_period_ns()
+                self._next_led_ns = self._led_period_ns()
                 self.firmware.led_tick()
         self._step_body_to(end)
         out = bytes(self._pending_output)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import socket
 import threading
@@ -191,4 +192,4 @@ def tcp_handle() -> Iterator[EmulatorHandle]:
 
 def heading_turned(samples: list[float]) -> float:
     """Total signed angle turned through a list of wrapped headings."""
-    return sum(math.remainder(b - a, math.tau) for a, b in zip(samples, samples[1:], strict=False))
+    return sum(math.remainder(b - a, math.tau) for a, b in itertools.pairwise(samples))

@@ -85,7 +85,9 @@ def test_config_robot_stores_all_five(board: Board) -> None:
         (ConfigRobot(0.3, 0.6, 0.6, 1, 0), 19),
     ],
 )
-def test_config_robot_validation_stores_nothing(board: Board, robot: ConfigRobot, code: int) -> None:
+def test_config_robot_validation_stores_nothing(
+    board: Board, robot: ConfigRobot, code: int
+) -> None:
     before = snapshot(board.emulator)
     assert board.request(robot).result == code
     assert snapshot(board.emulator) == before
