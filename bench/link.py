@@ -7,15 +7,15 @@ the emulator's transport holds each byte for its 10 bit times at 115200 baud.
 
 from __future__ import annotations
 
+import contextlib
 import statistics
 import time
-from collections.abc import Callable
 
 import serial
 
 from emulator import Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty
-from p3dx_web.link import RobotLink
+from p3dx_web.link import LinkTimeout, RobotLink
 from p3dx_web.mode import RobotMode
 from p3dx_web.settings import Settings
 from protocol import FRAME_SIZE, ModeChangeRun, RunGetStatus, encode
@@ -59,8 +59,11 @@ def _running_link(url: str, poll_hz: float) -> RobotLink:
     link = RobotLink(url, poll_hz=poll_hz)
     link.start()
     wait_for(lambda: link.ready, what="link up")
-    if link.mode is not RobotMode.RUN:
-        link.submit(ModeChangeRun()).result(timeout=5.0)
+    for _ in range(3):  # a loaded machine may miss the 50 ms transaction timeout once
+        if link.mode is RobotMode.RUN:
+            break
+        with contextlib.suppress(LinkTimeout):
+            link.submit(ModeChangeRun()).result(timeout=5.0)
     wait_for(lambda: link.mode is RobotMode.RUN, what="Run mode")
     return link
 
@@ -81,30 +84,28 @@ def link_poll_rate(url: str, seconds: float, poll_hz: float = UNLIMITED_POLL_HZ
     return (rx1 - rx0) / elapsed, rtt, timeouts1 - timeouts0
 
 
-def link_submit_rate(url: str, seconds: float) -> float:
-    """Another thread submits Run_GetStatus and waits for each Future: exchanges/s."""
+def link_submit_rate(url: str, seconds: float) -> tuple[float, int]:
+    """Another thread submits Run_GetStatus and waits for each Future: (answers/s, timeouts)."""
     link = _running_link(url, poll_hz=1.0)
     try:
-        count = 0
+        count = timeouts = 0
         start = time.perf_counter()
         end = start + seconds
         while True:
-            link.submit(RunGetStatus()).result(timeout=5.0)
-            count += 1
+            try:
+                link.submit(RunGetStatus()).result(timeout=5.0)
+                count += 1
+            except LinkTimeout:
+                timeouts += 1
             now = time.perf_counter()
             if now >= end:
-                return count / (now - start)
+                return count / (now - start), timeouts
     finally:
         link.close()
 
 
-def _best_of(rounds: int, measure: Callable[[], float]) -> float:
-    """The median of rounds measurements (turns interleave with the other side's)."""
-    return statistics.median(measure() for _ in range(rounds))
-
-
 def _turns(handle: EmulatorHandle, seconds: float, rounds: int
-           ) -> tuple[list[float], list[float], list[tuple[float, float, int]]]:
+           ) -> tuple[list[float], list[tuple[float, int]], list[tuple[float, float, int]]]:
     """bare, submit and poll measurements taken in turns against one emulator."""
     bare, submit, poll = [], [], []
     for _ in range(rounds):
@@ -122,13 +123,14 @@ def run(quick: bool = False) -> list[Row]:
         bare, submit, poll = _turns(handle, seconds, rounds)
     bare_rate = statistics.median(bare)
     poll_rate = statistics.median(p[0] for p in poll)
-    submit_rate = statistics.median(submit)
+    submit_rate = statistics.median(s[0] for s in submit)
     rows += [
         Row("unpaced: bare pyserial write-41/read-41", bare_rate, "exchanges/s", "baseline"),
         Row("unpaced: RobotLink polling (link thread)", poll_rate, "exchanges/s",
             f"timeouts {sum(p[2] for p in poll)}"),
         Row("unpaced: RobotLink / bare loop", poll_rate / bare_rate, "ratio", "target ≥ 0.8"),
-        Row("unpaced: RobotLink submit+Future from another thread", submit_rate, "exchanges/s"),
+        Row("unpaced: RobotLink submit+Future from another thread", submit_rate, "exchanges/s",
+            f"timeouts {sum(s[1] for s in submit)}"),
         Row("unpaced: submit+Future / bare loop", submit_rate / bare_rate, "ratio",
             "adds a thread hand-off per exchange"),
     ]
@@ -146,7 +148,10 @@ def run(quick: bool = False) -> list[Row]:
         Row("paced 115200: RobotLink / theoretical", paced_rate / THEORETICAL_EXCHANGES, "ratio",
             "target ≥ 0.9"),
         Row("paced 115200: bare loop / theoretical",
-            statistics.median(paced_bare) / THEORETICAL_EXCHANGES, "ratio", "what pyserial gets"),
+            statistics.median(paced_bare) / THEORETICAL_EXCHANGES, "ratio",
+            "what the emulated line gives the simplest host"),
+        Row("paced 115200: RobotLink / bare loop", paced_rate / statistics.median(paced_bare),
+            "ratio", "the link's own share of the shortfall"),
         Row("paced 115200: RobotLink round trip (EWMA)", paced_rtt, "ms",
             f"2 frames on the wire = {2e3 * FRAME_SECONDS:.2f} ms"),
         Row(f"paced 115200: exchanges at the default poll ({default_hz:g} Hz)", default_rate,
