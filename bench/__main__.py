@@ -37,16 +37,20 @@ def describe_machine() -> str:
             f"Python {platform.python_version()}")
 
 
-def render(sections: dict[str, list[Row]], command: str, seconds: float) -> str:
-    """RESULTS.md text."""
+def render(sections: dict[str, list[Row]], command: str, seconds: float,
+           load: tuple[float, float] | None = None) -> str:
+    """RESULTS.md text; load is the 1-minute load average at the start and the end."""
     lines = [
         "# Benchmark results",
         "",
         f"- command: `{command}`",
         f"- date: {datetime.date.today().isoformat()}, took {seconds:.0f} s",
         f"- machine: {describe_machine()} (shared and noisy: read the ratios, not the absolutes)",
-        "",
     ]
+    if load is not None:
+        lines.append(f"- load average (1 min) at start / end: {load[0]:.2f} / {load[1]:.2f} "
+                     "(other work on the machine)")
+    lines.append("")
     for name, rows in sections.items():
         lines += [f"## {name}", "", "| what | value | unit | note |", "|---|---:|---|---|"]
         lines += [f"| {r.name} | {r.value:.4g} | {r.unit} | {r.note} |" for r in rows]
@@ -62,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args(argv)
     start = time.perf_counter()
+    load_start = os.getloadavg()[0]
     sections: dict[str, list[Row]] = {}
     for name in args.only or BENCHMARKS:
         try:
@@ -75,8 +80,8 @@ def main(argv: list[str] | None = None) -> int:
         sections[name] = module.run(quick=args.quick)
         for row in sections[name]:
             print(f"  {row.name}: {row.value:.4g} {row.unit} {row.note}", file=sys.stderr)
-    text = render(sections, "python -m bench " + " ".join(argv or sys.argv[1:]),
-                  time.perf_counter() - start)
+    text = render(sections, " ".join(["python -m bench", *(argv or sys.argv[1:])]),
+                  time.perf_counter() - start, (load_start, os.getloadavg()[0]))
     if not args.no_write and not args.quick:
         RESULTS.write_text(text)
     print(text)
