@@ -23,8 +23,10 @@ class Profile:
 
 
 def _section(data: dict[str, Any], name: str) -> dict[str, Any]:
-    """One table of the profile, or a ValueError naming what is missing."""
-    table = data.get(name)
+    """The table at a dotted name ("pid.left"), or a ValueError naming what is missing."""
+    table: Any = data
+    for part in name.split("."):
+        table = table.get(part) if isinstance(table, dict) else None
     if not isinstance(table, dict):
         raise ValueError(f"profile has no [{name}] table")
     return table
@@ -42,13 +44,10 @@ def load_profile(path: str | Path = DEMO_PROFILE_PATH) -> Profile:
     """Read a profile file; ValueError on a missing table or field."""
     with open(path, "rb") as handle:
         data = tomllib.load(handle)
-    pid_table = _section(data, "pid")
+    robot = _build(ConfigRobot, _section(data, "robot"), "robot")
     gains = {
-        side: _build(PidConstants, _section(pid_table, side), f"pid.{side}")
+        side: _build(PidConstants, _section(data, f"pid.{side}"), f"pid.{side}")
         for side in ("left", "right", "cross")
     }
-    return Profile(
-        robot=_build(ConfigRobot, _section(data, "robot"), "robot"),
-        pid=ConfigPid(**gains),
-        led=_build(ConfigLed, _section(data, "led"), "led"),
-    )
+    led = _build(ConfigLed, _section(data, "led"), "led")
+    return Profile(robot=robot, pid=ConfigPid(**gains), led=led)
