@@ -24,6 +24,9 @@ from typing import Any
 from websockets.sync.client import connect
 
 RENEW_PERIOD = 0.1
+TRANSIENT = (503, 504)
+"""Link down / no answer: worth another try; anything else (409, 422) is not."""
+MAX_TRANSIENT = 5
 
 
 class Api:
@@ -49,12 +52,14 @@ class Api:
     def hold(self, linear: float, angular: float, done: Callable[[], bool]) -> None:
         """Command a velocity until done(), renewing it faster than the timeout."""
         end = time.monotonic() + 30.0
+        transient = 0
         while not done():
             if time.monotonic() > end:
                 raise SystemExit("no progress in 30 s: is the robot configured to move?")
             command = {"linear": linear, "angular": angular}
             status, body = self.call("POST", "/api/velocity", command)
-            if status != 200:
+            transient = transient + 1 if status in TRANSIENT else 0
+            if status != 200 and (status not in TRANSIENT or transient > MAX_TRANSIENT):
                 raise SystemExit(f"velocity refused ({status}): {body}")
             time.sleep(RENEW_PERIOD)
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import io
 import logging
+import sys
 import time
 from collections.abc import AsyncIterator
 from pathlib import Path
@@ -27,6 +29,12 @@ from .ws import router as ws_router
 log = logging.getLogger(__name__)
 TRUTH_PERIOD = 0.25
 """s: how often the demo's ground truth is drawn (a few Hz)."""
+DEMO_SWITCH_INTERVAL = 0.0005
+"""s: the demo's emulator paces bytes on a thread of this process; with Python's default 5 ms
+GIL switch interval a busy server starves it (measured: 20 exchanges/s instead of 44)."""
+DEMO_TRANSACTION_TIMEOUT = 0.1
+"""s: the in-process emulator shares the GIL, so its answers can be late where a board's
+are not; the demo waits longer before calling an exchange lost."""
 
 
 def static_dir() -> Path | None:
@@ -78,15 +86,18 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     profile_path = settings.profile or (DEMO_PROFILE_PATH if settings.demo else None)
     profile = load_requests(profile_path) if profile_path else []
     app.state.emulator = None
+    timeout = settings.transaction_timeout
     if settings.demo:
         from emulator.transport import serve_pty
 
+        sys.setswitchinterval(min(sys.getswitchinterval(), DEMO_SWITCH_INTERVAL))
+        timeout = max(timeout, DEMO_TRANSACTION_TIMEOUT)
         handle = serve_pty(baud=115200)
         stack.callback(handle.close)
         app.state.emulator = handle
         url = handle.url
     link = RobotLink(url, poll_hz=settings.poll_hz, crc=settings.crc,
-                     transaction_timeout=settings.transaction_timeout, profile=profile)
+                     transaction_timeout=timeout, profile=profile)
     controller = RobotController(settings, link, asyncio.get_running_loop())
     app.state.controller = controller
     app.state.teleop = TeleopHub(controller)
@@ -97,14 +108,18 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
         await _start_viser(app, settings, controller, stack)
 
 
+def _quiet_viser(host: str, port: int) -> Any:
+    """A ViserServer, with its start-up banner kept off stdout (we print one ready line)."""
+    import viser
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        return viser.ViserServer(host=host, port=port, verbose=False)
+
+
 async def _start_viser(app: FastAPI, settings: Settings, controller: RobotController,
                        stack: contextlib.AsyncExitStack) -> None:
     """The 3D scene: a viser server on the API's host, a RobotScene following odometry."""
-    import viser
-
-    server = await asyncio.to_thread(
-        viser.ViserServer, host=settings.host, port=settings.viser_port, verbose=False
-    )
+    server = await asyncio.to_thread(_quiet_viser, settings.host, settings.viser_port)
     stack.callback(server.stop)
     shown_host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
     app.state.viser_url = f"http://{shown_host}:{server.get_port()}/"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import signal
 import sys
 from typing import Any
 
@@ -77,6 +78,11 @@ async def serve(settings: Settings) -> bool:
     return bool(server.started)
 
 
+def _exit_cleanly(signum: int, frame: object) -> None:
+    """SIGTERM outside uvicorn's own handling (it re-raises the signal after shutdown)."""
+    raise SystemExit(0)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: exit 2 on bad settings or profile, 1 if the server could not start."""
     try:
@@ -86,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
                              for e in exc.errors())
         print(f"p3dx-web: bad settings: {messages}", file=sys.stderr)
         return 2
+    signal.signal(signal.SIGTERM, _exit_cleanly)
     try:
         if settings.profile is not None:
             load_requests(settings.profile)  # a bad profile stops us here, clearly

@@ -6,9 +6,8 @@ What goes out next, in order: emergency requests; mode and config requests; the 
 velocity (one slot, newer replaces older); the poll at `poll_hz` (Run_SetVelocity from the
 velocity provider while it has something to send in Run, Run_GetStatus otherwise, the zero
 probe while the mode is unknown). Mode follow-ups (see `mode.py`) go out right after the
-answer that calls for them, before anything else. A transaction that gets no answer within
-`transaction_timeout` is counted, late bytes are drained, and the board's 41-byte window is
-realigned with single filler bytes (protocol.md, "Misalignment"). If the port fails, pending
+answer that calls for them, before anything else. Timeouts, late bytes, UART-error retries
+and realigning the board's 41-byte window are `wire.FramedPort`'s job. If the port fails, pending
 requests fail with `LinkClosed` and the port is reopened with backoff; on the way back up the
 link learns the mode by probing, zero first (and Emergency_Begin first if the e-stop is latched).
 """
@@ -245,7 +244,8 @@ class RobotLink:
                         return job
                     now = time.monotonic()
                     if now >= self._next_poll:
-                        self._next_poll = max(self._next_poll + self._period, now)
+                        behind = now - self._next_poll > self._period
+                        self._next_poll = (now if behind else self._next_poll) + self._period
                         return self._poll_job(now)
                     self._cond.wait(self._next_poll - now)
                 else:

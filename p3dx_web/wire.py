@@ -3,11 +3,14 @@
 Errors (whose fault): `LinkError` → `LinkClosed` (the port is down or not there: local,
 HTTP 503) and `LinkTimeout` (the board did not answer in time: remote, HTTP 504).
 
-A request that draws no answer within the timeout is counted; late bytes are drained for
-one more timeout; if nothing at all came back the board's 41-byte receive window may be
-misaligned (a lost byte), so single filler bytes are sent until one draws an answer
-(protocol.md, "Misalignment"). Two CRC-error answers in a row trigger the same realignment.
-Unsolicited fault frames (Error_FaultPinTriggered) are counted and never taken as answers.
+A request that draws no answer within the timeout is counted and late bytes are drained
+for one more timeout. A lost byte leaves the board's 41-byte receive window misaligned: the
+first sign is a timeout, then every request is answered Error_UART_Crc (protocol.md,
+"Misalignment"). So two CRC-error answers in a row — never a timeout alone, which may just
+be a slow answer — trigger realignment: single filler bytes until one draws an answer.
+An answer with a UART error (4–10) means the firmware did nothing, so the request is sent
+again (at most `UART_RETRIES` times). Unsolicited fault frames (Error_FaultPinTriggered)
+are counted and never taken as answers.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ from protocol import FRAME_SIZE, FrameReader, MessageType, Request, Response, Re
 FILLER = b"\x00"
 MAX_FILLERS = 41
 RTT_SMOOTHING = 0.1
+UART_RETRIES = 2
+UART_ERRORS = frozenset(range(int(Result.Error_UART_Crc), int(Result.Error_UART_Overrun) + 1))
 
 
 class LinkError(Exception):
@@ -72,7 +77,15 @@ class FramedPort:
             self.port.close()
 
     def transact(self, request: Request) -> Response | None:
-        """Send request, return its answer, or None after a timeout (board realigned)."""
+        """Send request, return its answer (re-sent after UART errors), None after a timeout."""
+        answer = self._transact_once(request)
+        for _ in range(UART_RETRIES):
+            if answer is None or int(answer.result) not in UART_ERRORS:
+                break
+            answer = self._transact_once(request)
+        return answer
+
+    def _transact_once(self, request: Request) -> Response | None:
         port = self.port
         if port.in_waiting:
             self._absorb(port.read(port.in_waiting))
@@ -82,8 +95,7 @@ class FramedPort:
         answer = self._await_answer(sent + self._timeout)
         if answer is None:
             self.stats.timeouts += 1
-            if not self._drain():
-                self._realign()
+            self._drain()
             return None
         rtt = (time.monotonic() - sent) * 1000.0
         previous = self.stats.rtt_ms
@@ -123,15 +135,12 @@ class FramedPort:
         self.stats.resyncs = self._reader_resync_base + self._reader.resyncs
         return answers
 
-    def _drain(self) -> bool:
-        """Wait one timeout for late bytes and drop them; True if any came (board aligned)."""
+    def _drain(self) -> None:
+        """Wait one timeout for late bytes, then drop whatever is buffered."""
         time.sleep(self._timeout)
-        late = self._reader.pending > 0
         if self.port.in_waiting:
-            late = True
             self._absorb(self.port.read(self.port.in_waiting))
         self._reader.clear()
-        return late
 
     def _realign(self) -> None:
         """Send single filler bytes until one draws an answer: the board's window is aligned."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Iterator
 
@@ -10,7 +11,7 @@ import pytest
 from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty, serve_tcp
 from p3dx_web.command import Twist
-from p3dx_web.link import LinkClosed, RobotLink
+from p3dx_web.link import LinkClosed, LinkTimeout, RobotLink
 from p3dx_web.mode import RobotMode
 from p3dx_web.profile import load_requests
 from protocol import ModeChangeRun, Response, Result
@@ -49,11 +50,21 @@ def test_tcp_url_learns_config_and_pushes_the_profile(tcp_board: EmulatorHandle)
     assert link.submit(ModeChangeRun()).exception(timeout=1).__class__ is LinkClosed
 
 
+def enter_run(link: RobotLink) -> None:
+    """ModeChange_Run until the link believes Run (a request may be lost on a damaged line)."""
+    for _ in range(20):
+        with contextlib.suppress(LinkTimeout):
+            link.submit(ModeChangeRun()).result(timeout=5)
+        if link.mode is RobotMode.RUN:
+            return
+    raise AssertionError(f"never reached Run; mode {link.mode}")
+
+
 def test_damaged_line_is_counted_and_the_link_keeps_going() -> None:
     handle = serve_pty(drop_rate=0.002, corrupt_rate=0.002, seed=7)
     link = started(handle.url)
     try:
-        link.submit(ModeChangeRun()).result(timeout=5)
+        enter_run(link)
         wait_for(lambda: link.stats.timeouts + link.stats.crc_errors >= 3, timeout=30,
                  what="some damage")
         before = link.stats.rx_frames

@@ -100,7 +100,8 @@ def test_bad_teleop_messages_get_an_error_and_change_nothing(
             assert next_of_type(socket, "error")["message"]
         socket.send(b"\x01\x02")
         assert "binary" in next_of_type(socket, "error")["message"]
-    moving = [m for m in sent(board, MessageType.Run_SetVelocity) if (m.linear, m.angular) != (0, 0)]
+    wire = sent(board, MessageType.Run_SetVelocity)
+    moving = [m for m in wire if (m.linear, m.angular) != (0, 0)]
     assert moving == []
 
 
