@@ -116,6 +116,13 @@ class SocketBoard(WireBoard):
         self.sock.close()
 
 
+def answer(frame: bytes) -> Response:
+    """Decode a board answer, which is always a Response (type Response or None_)."""
+    response = decode(frame)
+    assert isinstance(response, Response)
+    return response
+
+
 def raw_frame(type_id: int, body: bytes = bytes(36), crc: int | None = None) -> bytes:
     """A 41-byte frame of any type byte, with a correct CRC unless crc is given."""
     unsigned = bytes((type_id, 0, 0, 0, 0)) + body

@@ -15,7 +15,9 @@ import pytest
 import serial
 
 from emulator.cli import build_parser, config_from_args
-from protocol import FRAME_SIZE, ModeChangeRun, Result, decode, encode
+from protocol import FRAME_SIZE, ModeChangeRun, Result, encode
+
+from .conftest import answer
 
 STARTUP_S = 20.0
 """Generous: the process imports numpy on a loaded machine."""
@@ -69,7 +71,7 @@ def test_tcp_ready_line_serves_and_exits_cleanly_on_sigterm(start: list[Running]
     port = int(running.ready.removeprefix(prefix))
     with socket.create_connection(("127.0.0.1", port), timeout=STARTUP_S) as client:
         client.sendall(encode(ModeChangeRun()))
-        assert decode(client.recv(FRAME_SIZE)).result == Result.Ok
+        assert answer(client.recv(FRAME_SIZE)).result == Result.Ok
     assert running.stop(signal.SIGTERM) == 0
 
 
@@ -80,7 +82,7 @@ def test_pty_with_link_and_baud_and_exit_on_sigint(start: list[Running], tmp_pat
     assert running.ready == f"p3dx-emulator: serial port {link}"
     with serial.Serial(str(link), 115200, timeout=STARTUP_S) as port:
         port.write(encode(ModeChangeRun()))
-        assert decode(port.read(FRAME_SIZE)).result == Result.Ok
+        assert answer(port.read(FRAME_SIZE)).result == Result.Ok
     assert running.stop(signal.SIGINT) == 0
     assert not link.exists()
 

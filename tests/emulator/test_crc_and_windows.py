@@ -17,11 +17,10 @@ from protocol import (
     RunGetStatus,
     RunSetVelocity,
     crc_ok,
-    decode,
     encode,
 )
 
-from .conftest import Board, raw_frame, snapshot
+from .conftest import Board, answer, raw_frame, snapshot
 
 CRC_ERROR = Result.Error_UART_Crc
 
@@ -39,7 +38,7 @@ def test_bad_crc_answers_crc_error_and_changes_nothing(board: Board, mode: Mode)
         board.ok(EmergencyBegin())
     before = snapshot(board.emulator)
     for message in (ModeChangeRun(), RunSetVelocity(0.4, 0.0), EmergencyEnd(), EmergencyBegin()):
-        assert decode(board.send(corrupt_crc(encode(message)), 1)[0]).result == CRC_ERROR
+        assert answer(board.send(corrupt_crc(encode(message)), 1)[0]).result == CRC_ERROR
     assert snapshot(board.emulator) == before
     received = board.emulator.received
     assert [r.message for r in list(received)[-4:]] == [None] * 4
@@ -81,11 +80,11 @@ def test_a_lost_byte_misaligns_until_a_filler_realigns(board: Board) -> None:
     short = status[:20] + status[21:]  # one byte lost on the way
     # 40 + 41 + 41 bytes = two windows and 40 left over: the first request got no answer
     answers = board.send(short + status + status, 2)
-    assert [decode(a).result for a in answers] == [CRC_ERROR, CRC_ERROR]
+    assert [answer(a).result for a in answers] == [CRC_ERROR, CRC_ERROR]
     assert board.emulator.pending_bytes == 40
-    assert [decode(a).result for a in board.send(status, 1)] == [CRC_ERROR]  # still misaligned
+    assert [answer(a).result for a in board.send(status, 1)] == [CRC_ERROR]  # still misaligned
     (filler_answer,) = board.send(b"\x00", 1)  # the filler completes the window
-    assert decode(filler_answer).result == CRC_ERROR
+    assert answer(filler_answer).result == CRC_ERROR
     assert board.request(RunGetStatus()).result == Result.Ok  # aligned again
 
 
@@ -97,7 +96,7 @@ def test_fillers_needed_are_at_most_40(emulator: Emulator, extra: int) -> None:
     fillers = FRAME_SIZE - extra
     outputs = [emulator.feed(b"\x00") for _ in range(fillers)]
     assert [len(o) for o in outputs] == [0] * (fillers - 1) + [FRAME_SIZE]
-    assert decode(emulator.feed(encode(ModeChangeRun()))).result == Result.Ok
+    assert answer(emulator.feed(encode(ModeChangeRun()))).result == Result.Ok
 
 
 @settings(max_examples=60, deadline=None)

@@ -65,10 +65,10 @@ def test_config_mode_change_run_starts_everything(board: Board) -> None:
 
 def test_config_robot_stores_all_five(board: Board) -> None:
     assert board.request(ROBOT).result == Result.Ok
-    assert board.emulator.firmware.state.robot == ConfigRobot(
-        *(v if isinstance(v, int) else pytest.approx(v) for v in
-          (0.35, 0.61, 0.62, 19000, 19100))  # type: ignore[arg-type]
-    )
+    stored = board.emulator.firmware.state.robot
+    floats = (stored.baseline, stored.wheel_circumference_left, stored.wheel_circumference_right)
+    assert floats == pytest.approx((0.35, 0.61, 0.62), rel=1e-6)  # float32 on the wire
+    assert (stored.ticks_per_revolution_left, stored.ticks_per_revolution_right) == (19000, 19100)
 
 
 @pytest.mark.parametrize(

@@ -6,6 +6,7 @@ import os
 import random
 import socket
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -15,22 +16,24 @@ from emulator import Emulator, Mode
 from emulator.transport import ByteFaults, EmulatorHandle, serve_pty, serve_tcp
 from protocol import (
     FRAME_SIZE,
+    Message,
     ModeChangeRun,
     Result,
     RunGetStatus,
     RunSetVelocity,
     crc_ok,
-    decode,
     encode,
 )
+
+from .conftest import answer
 
 WAIT_S = 5.0
 """Generous bound for conditions that hold within milliseconds on a healthy machine."""
 
 
-def exchange(port: serial.Serial, message: object) -> int:
+def exchange(port: serial.Serial, message: Message) -> int:
     """Write one request, read one answer, return its result code."""
-    port.write(encode(message))  # type: ignore[arg-type]
+    port.write(encode(message))
     frame = port.read(FRAME_SIZE)
     assert len(frame) == FRAME_SIZE and crc_ok(frame)
     return frame[39]
@@ -41,10 +44,10 @@ def open_port(url: str) -> serial.Serial:
     return serial.serial_for_url(url, baudrate=115200, timeout=WAIT_S)
 
 
-def wait_for(condition: object, what: str) -> None:
+def wait_for(condition: Callable[[], bool], what: str) -> None:
     """Poll condition() until true, failing after WAIT_S."""
     deadline = time.monotonic() + WAIT_S
-    while not condition():  # type: ignore[operator]
+    while not condition():
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
         time.sleep(0.002)
 
@@ -114,7 +117,7 @@ def test_tcp_unplug_closes_client_and_listener_and_replug_reuses_the_port(
     assert tcp_handle.url == url
     client = socket.create_connection((host, int(port_text)), timeout=WAIT_S)
     client.sendall(encode(RunGetStatus()))
-    assert decode(client.recv(FRAME_SIZE)).result == Result.Ok
+    assert answer(client.recv(FRAME_SIZE)).result == Result.Ok
     client.close()
 
 

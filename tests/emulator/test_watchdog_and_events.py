@@ -15,11 +15,10 @@ from protocol import (
     Result,
     RunGetStatus,
     RunSetVelocity,
-    decode,
     encode,
 )
 
-from .conftest import drive_config, raw_frame
+from .conftest import answer, drive_config, raw_frame
 
 
 def time_to_emergency(emulator: Emulator, step: float = 0.001) -> float:
@@ -110,7 +109,7 @@ def test_fault_pin_stops_motors_and_loop_and_sends_unsolicited_frame() -> None:
     emulator.trigger_motor_fault()
     out = emulator.advance(0.01)
     assert len(out) == FRAME_SIZE
-    fault = decode(out)
+    fault = answer(out)
     assert fault.type is MessageType.Response and fault.result == Result.Error_FaultPinTriggered
     assert emulator.duty == (0, 0)
     assert not emulator.firmware.state.control_running
@@ -123,10 +122,10 @@ def test_uart_error_answers_type_none_and_aborts_the_window() -> None:
     emulator = drive_config()
     emulator.feed(encode(RunGetStatus())[:30])
     emulator.trigger_uart_error(Result.Error_UART_Noise)
-    error = decode(emulator.advance(0.0))
+    error = answer(emulator.advance(0.0))
     assert error.type is MessageType.None_ and error.result == Result.Error_UART_Noise
     assert emulator.pending_bytes == 0
-    assert decode(emulator.feed(encode(RunGetStatus()))).result == Result.Ok
+    assert answer(emulator.feed(encode(RunGetStatus()))).result == Result.Ok
     with pytest.raises(ValueError, match="not a UART"):
         emulator.trigger_uart_error(Result.Ok)
 
@@ -179,5 +178,5 @@ def test_emergency_end_in_run_keeps_the_remembered_mode_after_button_entry() -> 
     emulator = Emulator()
     emulator.press_user_button()
     assert emulator.mode is Mode.EMERGENCY
-    assert decode(emulator.feed(encode(EmergencyEnd()))).result == Result.Ok
+    assert answer(emulator.feed(encode(EmergencyEnd()))).result == Result.Ok
     assert emulator.mode is Mode.CONFIG
