@@ -20,7 +20,7 @@ import httpx
 from websockets.asyncio.client import connect
 
 from .common import Row, percentile
-from .rig import DemoProcess, wait_for
+from .rig import DemoProcess, enter_run, wait_for
 
 
 @dataclass
@@ -98,7 +98,7 @@ def run(quick: bool = False) -> list[Row]:
     rows: list[Row] = []
     with DemoProcess(viser=False) as demo:
         base = demo.wait_ready()
-        assert httpx.post(base + "/api/mode", json={"mode": "run"}, timeout=10).is_success
+        enter_run(base)
         wait_for(lambda: httpx.get(base + "/api/odometry", timeout=5).status_code == 200,
                  what="odometry")
         idle = _idle_cpu(demo, seconds)

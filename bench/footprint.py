@@ -18,7 +18,7 @@ import httpx
 from websockets.sync.client import connect
 
 from .common import Row
-from .rig import ROOT, ChildProcess, DemoProcess, free_port, wait_for
+from .rig import ROOT, ChildProcess, DemoProcess, enter_run, free_port, wait_for
 
 BARE_SERVER = """
 import sys, uvicorn
@@ -55,7 +55,7 @@ def bare_python_seconds() -> float:
 
 def drive(base: str, seconds: float) -> int:
     """Drive figure-eights over /ws/teleop at 20 Hz for seconds; commands sent."""
-    assert httpx.post(base + "/api/mode", json={"mode": "run"}, timeout=10).is_success
+    enter_run(base)
     sent = 0
     with connect(base.replace("http", "ws", 1) + "/ws/teleop", open_timeout=10,
                  max_queue=None) as socket:

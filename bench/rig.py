@@ -91,6 +91,20 @@ def live_server(settings: Any) -> Iterator[tuple[str, Any]]:
         thread.join(timeout=10.0)
 
 
+def enter_run(base: str, attempts: int = 5) -> None:
+    """POST /api/mode run until it succeeds (a loaded machine may miss one 50 ms timeout)."""
+    import httpx
+
+    answer = None
+    for _ in range(attempts):
+        answer = httpx.post(base + "/api/mode", json={"mode": "run"}, timeout=10)
+        if answer.is_success:
+            return
+        time.sleep(0.2)
+    raise RuntimeError(f"bench: could not enter Run: {answer.status_code if answer else '?'} "
+                       f"{answer.text if answer else ''}")
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that was free a moment ago."""
     with socket.socket() as probe:
