@@ -2,7 +2,7 @@
 
 from .board import Emulator, ReceivedFrame
 from .config import EmulatorConfig
-from .firmware import Mode
+from .firmware_state import Mode
 from .physics import Pose
 from .robot_profile import DEMO_PROFILE_PATH, Profile, load_profile
 

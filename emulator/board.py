@@ -10,7 +10,8 @@ from protocol import Result
 from protocol.messages import Message
 
 from .config import EmulatorConfig
-from .firmware import Firmware, Mode
+from .firmware import Firmware
+from .firmware_state import Mode
 from .hardware import Hardware
 from .physics import Pose, RobotBody
 

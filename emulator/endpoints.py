@@ -30,6 +30,37 @@ class Endpoint(Protocol):
         """The cable comes back, at the same url where the OS allows it."""
 
 
+def _pts_index(device: str) -> int:
+    """N of /dev/pts/N (-1 for anything else)."""
+    tail = device.rsplit("/", 1)[-1]
+    return int(tail) if device.startswith("/dev/pts/") and tail.isdigit() else -1
+
+
+def _openpty_like(wanted: str) -> tuple[int, int]:
+    """openpty(), trying for the device wanted again (the kernel hands out the lowest free N).
+
+    A replugged board should come back at the same path. Lower free numbers are held
+    until N comes up, then given back; if N is taken (a client still holds the old one
+    open), the lowest free pty is used and the url changes.
+    """
+    target = _pts_index(wanted)
+    held: list[tuple[int, int]] = []
+    try:
+        while True:
+            master, slave = os.openpty()
+            index = _pts_index(os.ttyname(slave))
+            if target < 0 or index >= target or len(held) >= 256:
+                if index != target and held:
+                    held.append((master, slave))
+                    master, slave = held.pop(0)
+                return master, slave
+            held.append((master, slave))
+    finally:
+        for fds in held:
+            for fd in fds:
+                os.close(fd)
+
+
 class PtyEndpoint:
     """A raw pty; the emulator keeps its own slave fd open so a client can close and reopen."""
 
@@ -42,8 +73,8 @@ class PtyEndpoint:
         self.replug()
 
     def replug(self) -> None:
-        """Open a fresh pty (raw on both ends) and point the link at it."""
-        master, slave = os.openpty()
+        """Open a fresh raw pty (the same /dev/pts/N if it is free) and point the link at it."""
+        master, slave = _openpty_like(self.device)
         tty.setraw(master)
         tty.setraw(slave)
         os.set_blocking(master, False)

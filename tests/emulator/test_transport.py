@@ -200,3 +200,20 @@ def test_handles_release_their_fds_and_close_twice() -> None:
         if port is not None:
             port.close()
     assert len(os.listdir("/proc/self/fd")) == before
+
+
+def test_pty_replug_comes_back_at_the_same_device_once_the_host_let_go(
+    pty_handle: EmulatorHandle,
+) -> None:
+    url = pty_handle.url
+    port = open_port(url)
+    assert exchange(port, ModeChangeRun()) == Result.Ok
+    pty_handle.unplug()
+    with pytest.raises(serial.SerialException):
+        port.read(1)
+    port.close()  # the host lets go of the dead port, as a server does
+    pty_handle.replug()
+    assert pty_handle.url == url
+    port = open_port(pty_handle.url)
+    assert exchange(port, RunGetStatus()) == Result.Ok
+    port.close()
