@@ -55,10 +55,11 @@ const speedSlider = $("speed-limit");
 const sender = new TeleopSender(teleopSocket, {
   canDrive,
   limits: () => {
-    const linear = Number(speedSlider.value);
-    const maxLinear = state.info?.limits?.max_linear ?? 1;
-    const maxAngular = state.info?.limits?.max_angular ?? 2;
-    return { linear, angular: (maxAngular * linear) / maxLinear };
+    // The slider sets the linear limit; the angular limit scales with it (never above the server's).
+    const maxLinear = state.info?.limits?.max_linear ?? 0.5;
+    const maxAngular = state.info?.limits?.max_angular ?? 1;
+    const linear = Math.min(maxLinear, Number(speedSlider.value));
+    return { linear, angular: Math.min(maxAngular, (maxAngular * linear) / maxLinear) };
   },
   onSend: (command) => {
     $("command-readout").textContent =
@@ -197,11 +198,11 @@ function animate() {
   const odometry = state.odometry;
   if (odometry) {
     const fmt = (v, digits) => (Number.isFinite(v) ? v.toFixed(digits) : "–");
-    $("readout-x").textContent = `${fmt(odometry.pose.x, 3)} m`;
-    $("readout-y").textContent = `${fmt(odometry.pose.y, 3)} m`;
-    $("readout-theta").textContent = `${fmt((odometry.pose.theta * 180) / Math.PI, 1)}°`;
-    $("readout-v").textContent = `${fmt(odometry.twist.linear, 2)} m/s`;
-    $("readout-omega").textContent = `${fmt(odometry.twist.angular, 2)} rad/s`;
+    $("readout-x").textContent = fmt(odometry.pose.x, 3);
+    $("readout-y").textContent = fmt(odometry.pose.y, 3);
+    $("readout-theta").textContent = fmt((odometry.pose.theta * 180) / Math.PI, 1);
+    $("readout-v").textContent = fmt(odometry.twist.linear, 2);
+    $("readout-omega").textContent = fmt(odometry.twist.angular, 2);
   }
   setTimeout(() => requestAnimationFrame(animate), 50);
 }
@@ -249,7 +250,7 @@ function render() {
     $("link-fps").textContent = state.framesPerSecond === null ? "–" : state.framesPerSecond.toFixed(0);
     $("link-crc").textContent = String(link.crc_errors ?? "–");
     $("link-timeouts").textContent = String(link.timeouts ?? "–");
-    $("link-rtt").textContent = Number.isFinite(link.rtt_ms) ? `${link.rtt_ms.toFixed(1)} ms` : "–";
+    $("link-rtt").textContent = Number.isFinite(link.rtt_ms) ? link.rtt_ms.toFixed(1) : "–";
     $("link-url").textContent = link.url ?? "";
   }
 }
@@ -258,11 +259,28 @@ function render() {
 function driveHint() {
   if (!state.teleopOpen) return "Disconnected from the server";
   if (!state.robotConnected) return "No link to the robot";
-  if (state.emergency) return "Emergency stop latched — Release to drive";
+  if (state.emergency) return ""; // the emergency banner says it
   if (state.mode === "config") return "Config mode — switch to Run to drive";
   if (state.mode !== "run") return `Mode ${state.mode} — switch to Run to drive`;
   if (state.driver !== null && !state.youDrive) return "Another client drives — Take over";
   return "";
+}
+
+const LOOPBACK_NAMES = ["127.0.0.1", "localhost"];
+
+/**
+ * The URL to embed the viser scene from. On loopback the scene gets the other loopback name
+ * than the page (127.0.0.1 ↔ localhost): a different site, so the browser renders it in its
+ * own process and its software-WebGL load cannot starve this page's teleop timers.
+ */
+function sceneUrl(viserUrl) {
+  const url = new URL(viserUrl, window.location.href);
+  const page = window.location.hostname;
+  if (url.hostname === "0.0.0.0" || url.hostname === "[::]") url.hostname = page;
+  if (LOOPBACK_NAMES.includes(page) && LOOPBACK_NAMES.includes(url.hostname)) {
+    url.hostname = page === "localhost" ? "127.0.0.1" : "localhost";
+  }
+  return url.toString();
 }
 
 /** Load /api/info (retrying until the server answers), then embed the 3D scene. */
@@ -279,11 +297,7 @@ async function loadInfo() {
     speedSlider.step = String(Math.max(0.01, limits.max_linear / 40));
     speedSlider.value = String(limits.max_linear / 2);
   }
-  if (state.info.viser_url) {
-    const url = new URL(state.info.viser_url, window.location.href);
-    if (url.hostname === "0.0.0.0" || url.hostname === "::") url.hostname = window.location.hostname;
-    $("viser-frame").src = url.toString();
-  }
+  if (state.info.viser_url) $("viser-frame").src = sceneUrl(state.info.viser_url);
   const demo = state.info.demo ? " · demo (emulated robot)" : "";
   $("about").textContent = `p3dx-web ${state.info.version ?? ""}${demo} · poll ${state.info.poll_hz ?? "?"} Hz`;
   if (state.info.token_required && !accessToken()) {

@@ -163,9 +163,14 @@ export function setupConfigForms(root, { mode }) {
       }
       showResult(form, "pending", "Sending…");
       const result = await callApi("PUT", `/api/config/${name}`, parsed.body);
-      if (result.ok && result.body?.result === "Ok") showResult(form, "ok", "Ok");
-      else if (result.ok) showResult(form, "ok", describeResult(result));
-      else showResult(form, "error", refusalText(result, mode));
+      if (!result.ok) {
+        showResult(form, "error", refusalText(result, mode));
+        return;
+      }
+      // Success answers with the accepted values (or a {"result": "Ok"} body).
+      const named = typeof result.body?.result === "string" ? result.body.result : "Ok";
+      showResult(form, "ok", named);
+      if (named === "Ok" && result.body && !("result" in result.body)) fill(form, spec, result.body);
     });
   }
 }

@@ -6,7 +6,10 @@ const LEFT = new Set(["KeyA", "ArrowLeft"]);
 const RIGHT = new Set(["KeyD", "ArrowRight"]);
 const FAST = new Set(["ShiftLeft", "ShiftRight"]);
 const MOTION = new Set([...FORWARD, ...BACKWARD, ...LEFT, ...RIGHT]);
-const NORMAL_FRACTION = 0.5;
+// Fractions of the speed limit without / with Shift. Turning starts higher: the firmware's
+// odometry ignores heading steps under 0.005 rad per 10 ms tick (about 0.5 rad/s).
+const LINEAR_FRACTION = [0.5, 1];
+const ANGULAR_FRACTION = [0.75, 1];
 
 /** True when the event target is a field the user types into (keys then belong to it). */
 function isTypingTarget(target) {
@@ -54,10 +57,10 @@ export class KeyboardInput {
   intent() {
     const has = (group) => [...group].some((code) => this.held.has(code));
     if (![...this.held].some((code) => MOTION.has(code))) return null;
-    const fraction = has(FAST) ? 1 : NORMAL_FRACTION;
+    const fast = has(FAST) ? 1 : 0;
     const linear = (has(FORWARD) ? 1 : 0) - (has(BACKWARD) ? 1 : 0);
     const angular = (has(LEFT) ? 1 : 0) - (has(RIGHT) ? 1 : 0);
-    return { linear: linear * fraction, angular: angular * fraction };
+    return { linear: linear * LINEAR_FRACTION[fast], angular: angular * ANGULAR_FRACTION[fast] };
   }
 
   update() {

@@ -63,7 +63,8 @@ INIT_SCRIPT = """
 def server() -> Iterator[Server]:
     """`p3dx_web.cli --demo` on free loopback ports; ended by its PID at teardown."""
     port, viser_port = free_port(), free_port()
-    command = [sys.executable, "-m", "p3dx_web.cli", "--demo", "--host", "127.0.0.1"]
+    command = [sys.executable, "-c", "import sys; from p3dx_web.cli import main; sys.exit(main())"]
+    command += ["--demo", "--host", "127.0.0.1"]
     command += ["--port", str(port), "--viser-port", str(viser_port)]
     process = subprocess.Popen(
         command,
@@ -88,7 +89,6 @@ def server() -> Iterator[Server]:
             if time.monotonic() > deadline:
                 pytest.fail(f"server did not answer /api/health within {SERVER_START_TIMEOUT_S} s")
             time.sleep(0.1)
-        wait_until(lambda: running.http.get("/api/odometry").status_code == 200, 20, "odometry")
         yield running
     finally:
         running.http.close()
@@ -144,9 +144,11 @@ def dashboard(browser: Browser, server: Server) -> Iterator[Page]:
 def driving(dashboard: Page, server: Server) -> Iterator[Page]:
     """The dashboard ready to drive: e-stop released, Run mode, robot stopped; cleaned up after."""
     server.post("/api/emergency", {"active": False})
-    response = server.post("/api/mode", {"mode": "run"})
-    assert response.status_code == 200, response.text
+    if server.state()["mode"] != "run":
+        response = server.post("/api/mode", {"mode": "run"})
+        assert response.status_code == 200, response.text
     wait_until(lambda: dashboard.get_by_test_id("mode-value").inner_text() == "run", 10, "run mode")
+    wait_until(lambda: server.http.get("/api/odometry").status_code == 200, 10, "odometry")
     wait_until(server.is_stopped, 10, "robot stopped before the test")
     yield dashboard
     dashboard.evaluate("window.__fakePad = null; window.__setHidden(false)")

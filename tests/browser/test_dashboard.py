@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import struct
+from urllib.parse import urlsplit
 
 import pytest
 from playwright.sync_api import Page
@@ -23,6 +24,18 @@ def turned(server: Server, start: tuple[float, float, float]) -> float:
     """Radians turned counter-clockwise since `start`, wrapped to (-π, π]."""
     delta = server.pose()[2] - start[2]
     return math.atan2(math.sin(delta), math.cos(delta))
+
+
+def tidy_for_screenshot(page: Page) -> None:
+    """Scroll the panel to the top, drop focus rings, close viser's software-WebGL notice."""
+    page.evaluate("document.activeElement?.blur(); document.querySelector('.panel').scrollTop = 0")
+    frame = page.get_by_test_id("viser-frame").element_handle().content_frame()
+    if frame is not None:
+        close = frame.locator(".mantine-Notification-closeButton")
+        if close.count() > 0:
+            close.first.click()
+    # Clicking into the scene moved the focus there (and stopped teleop): take it back.
+    page.get_by_role("heading", name="Drive").click()
 
 
 def test_holding_w_drives_forward_and_release_stops(driving: Page, server: Server) -> None:
@@ -70,7 +83,7 @@ def test_space_and_button_latch_the_emergency_and_release_works(
 ) -> None:
     driving.keyboard.press("Space")
     wait_until(lambda: server.state()["emergency"]["active"], what="emergency after Space")
-    assert server.state()["mode"] == "emergency"
+    wait_until(lambda: server.state()["mode"] == "emergency", what="firmware in Emergency")
     banner = driving.get_by_test_id("emergency-banner")
     banner.wait_for(state="visible")
     # Latched: driving is refused until released.
@@ -130,25 +143,30 @@ def test_hiding_the_tab_stops_the_robot(driving: Page, server: Server) -> None:
 
 
 def test_viser_scene_loads_and_connects(driving: Page, server: Server) -> None:
-    info = server.get("/api/info")
+    viser = urlsplit(server.get("/api/info")["viser_url"])
     frame_element = driving.get_by_test_id("viser-frame")
-    assert frame_element.get_attribute("src") == info["viser_url"]
+    embedded = urlsplit(frame_element.get_attribute("src") or "")
+    # Same server, under the other loopback name (a separate site, so a separate process).
+    assert (embedded.hostname, embedded.port) == ("localhost", viser.port)
     frame = frame_element.element_handle().content_frame()
     assert frame is not None
     frame.wait_for_selector("canvas", timeout=30_000)
-    assert frame.url.startswith(info["viser_url"].rstrip("/"))
+    # Viser's own connection indicator shows its websocket state.
+    frame.get_by_text("Connected", exact=True).wait_for(timeout=30_000)
+    assert frame.get_by_text("Inactive", exact=True).count() == 0
 
 
 def test_screenshot_while_driving(driving: Page, server: Server) -> None:
-    driving.keyboard.down("KeyW")
-    driving.keyboard.down("KeyA")
+    tidy_for_screenshot(driving)
+    for key in ("Shift", "KeyW", "KeyA"):
+        driving.keyboard.down(key)
     wait_until(lambda: server.commanded_linear() > 0, what="driving for the screenshot")
     start = server.pose()
     wait_until(lambda: abs(turned(server, start)) > 0.5, what="some arc on the trail")
     path = REPO / "docs" / "dashboard.png"
     driving.screenshot(path=str(path))
-    driving.keyboard.up("KeyA")
-    driving.keyboard.up("KeyW")
+    for key in ("KeyA", "KeyW", "Shift"):
+        driving.keyboard.up(key)
     wait_until(server.is_stopped, what="zero command after the screenshot")
     header = path.read_bytes()[:24]
     assert header[:8] == b"\x89PNG\r\n\x1a\n"
