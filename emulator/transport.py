@@ -14,6 +14,8 @@ import time
 from collections.abc import Callable
 from types import TracebackType
 
+from protocol import FRAME_SIZE
+
 from .board import Emulator
 from .endpoints import Endpoint, PtyEndpoint, TcpEndpoint
 
@@ -75,7 +77,8 @@ class EmulatorHandle:
                                    random.Random(f"{seed}:host->board"))
         self.to_host = ByteFaults(drop_rate, corrupt_rate, random.Random(f"{seed}:board->host"))
         self._rx: collections.deque[tuple[float, bytes]] = collections.deque()
-        self._tx: collections.deque[tuple[float, int]] = collections.deque()
+        self._tx: collections.deque[tuple[float, bytes]] = collections.deque()
+        """Answers on their way out: (time the last byte is out, bytes)."""
         self._rx_free = self._tx_free = 0.0
         self._plugged = True
         self._commands: queue.Queue[tuple[Callable[[], None], threading.Event]] = queue.Queue()
@@ -187,11 +190,16 @@ class EmulatorHandle:
                 self._commands.get()[1].set()
 
     def _timeout(self) -> float:
-        """Seconds until the next paced byte is due, at most IDLE_WAKE_S."""
+        """Seconds until a paced window completes or an answer is out, at most IDLE_WAKE_S.
+
+        Only whole windows have an effect on the board, so the thread wakes when the byte
+        that completes the current window is due, not for every byte.
+        """
         now = time.monotonic()
         due = now + IDLE_WAKE_S
-        if self._rx:
-            due = min(due, self._rx[0][0])
+        completing = FRAME_SIZE - 1 - self.emulator.pending_bytes
+        if len(self._rx) > completing:
+            due = min(due, self._rx[completing][0])
         if self._tx:
             due = min(due, self._tx[0][0])
         return max(0.0, due - now)
@@ -219,7 +227,7 @@ class EmulatorHandle:
         if self._tx:
             out = bytearray()
             while self._tx and self._tx[0][0] <= now:
-                out.append(self._tx.popleft()[1])
+                out += self._tx.popleft()[1]
             if out and self._plugged:
                 self._endpoint.write(bytes(out))
 
@@ -237,9 +245,8 @@ class EmulatorHandle:
         if not self._byte_s:
             self._endpoint.write(data)
             return
-        for byte in data:
-            self._tx_free = max(self._tx_free, produced) + self._byte_s
-            self._tx.append((self._tx_free, byte))
+        self._tx_free = max(self._tx_free, produced) + self._byte_s * len(data)
+        self._tx.append((self._tx_free, data))
 
 
 def serve_pty(emulator: Emulator | None = None, *, link: str | None = None,
