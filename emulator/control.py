@@ -38,17 +38,19 @@ class Pid:
         self.previous_error = 0.0
 
     def update(self, error: float) -> int:
-        """One step; returns the clamped integer output."""
+        """One step in float32, as on the board; returns the clamped integer output."""
         g = self.gains
-        self.integral += error
-        output = (
-            g.proportional * error
-            + g.integral * self.integral
-            + g.derivative * (error - self.previous_error)
-        )
-        self.integral -= error  # the firmware's "anti-windup": the sum never accumulates
-        self.previous_error = error
-        return to_pwm(output)
+        e = F32(error)
+        integral = F32(self.integral) + e
+        with np.errstate(all="ignore"):  # inf or NaN gains overflow exactly as the FPU does
+            output = (
+                F32(g.proportional) * e
+                + F32(g.integral) * integral
+                + F32(g.derivative) * (e - F32(self.previous_error))
+            )
+        self.integral = float(integral - e)  # the firmware's "anti-windup": the sum never grows
+        self.previous_error = float(e)
+        return to_pwm(float(output))
 
 
 class Odometry:

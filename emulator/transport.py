@@ -59,9 +59,12 @@ class ByteFaults:
 class EmulatorHandle:
     """The emulator running in real time on its own thread; a context manager.
 
-    Hold `lock` to read or poke `emulator` from another thread. Byte timing with `baud`:
-    each byte takes 10/baud s; a window is handled when its last byte has arrived, and
-    the answer leaves at line rate after that.
+    Hold `lock` to read or poke `emulator` from another thread (`replug(reset=True)`
+    puts a new Emulator there). Byte timing with `baud`: each byte takes 10/baud s; a
+    window is handled when its last byte has arrived, and the answer leaves at line rate
+    after that. Virtual time is origin + (monotonic now − monotonic start): no drift.
+    A pty comes back from `replug` at the same /dev/pts/N once the host has closed the
+    dead one (else at a new N; pass `link=` for a path that never changes).
     """
 
     def __init__(self, emulator: Emulator, endpoint: Endpoint, *, baud: int | None,
