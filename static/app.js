@@ -5,8 +5,8 @@ import { setupConfigForms } from "./config.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
 import { KeyboardInput } from "./keyboard.js";
-import { StripChart } from "./plot.js";
 import { TeleopSender } from "./teleop.js";
+import { TelemetryView } from "./telemetry.js";
 
 const $ = (testid) => document.querySelector(`[data-testid="${testid}"]`);
 
@@ -23,7 +23,6 @@ const state = {
   teleopOpen: false,
   odometryOpen: false,
   link: null,
-  odometry: null,
   framesPerSecond: null,
 };
 
@@ -72,7 +71,11 @@ new JoystickInput(sender, $("joystick"), $("joystick").querySelector(".knob"));
 new GamepadInput(sender, { onStatus: (text) => ($("gamepad-status").textContent = text) });
 
 // Stop at once whenever the operator may have lost sight of the page.
-window.addEventListener("blur", () => sender.stop());
+window.addEventListener("blur", () => {
+  sender.stop();
+  render();
+});
+window.addEventListener("focus", () => render());
 document.addEventListener("visibilitychange", () => {
   if (document.visibilityState === "hidden") sender.stop();
 });
@@ -120,6 +123,7 @@ async function releaseEmergency() {
 
 async function requestMode(mode) {
   sender.stop();
+  if (state.mode === mode) return;
   const result = await callApi("POST", "/api/mode", { mode });
   if (!result.ok) showMessage(`Mode ${mode}: ${describeResult(result)}`);
   pollState();
@@ -156,21 +160,7 @@ async function pollState() {
   render();
 }
 
-const linearChart = new StripChart($("plot-linear"), {
-  series: [
-    { name: "commanded", color: "#f6ad55", dashed: true },
-    { name: "measured", color: "#63b3ed" },
-  ],
-  unit: "m/s",
-});
-const angularChart = new StripChart($("plot-angular"), {
-  series: [
-    { name: "commanded", color: "#f6ad55", dashed: true },
-    { name: "measured", color: "#63b3ed" },
-  ],
-  unit: "rad/s",
-  minSpan: 0.5,
-});
+const telemetry = new TelemetryView($);
 
 new ReconnectingSocket("/ws/odometry", {
   onOpen: () => {
@@ -181,29 +171,12 @@ new ReconnectingSocket("/ws/odometry", {
     state.odometryOpen = false;
     render();
   },
-  onMessage: (odometry) => {
-    if (!odometry || !odometry.pose) return;
-    state.odometry = odometry;
-    const t = Number(odometry.stamp);
-    const command = odometry.command ?? {};
-    linearChart.push(t, [command.linear, odometry.twist?.linear]);
-    angularChart.push(t, [command.angular, odometry.twist?.angular]);
-  },
+  onMessage: (odometry) => telemetry.push(odometry),
 });
 
 /** Redraw the plots and odometry readouts at most ~20 times a second. */
 function animate() {
-  linearChart.draw();
-  angularChart.draw();
-  const odometry = state.odometry;
-  if (odometry) {
-    const fmt = (v, digits) => (Number.isFinite(v) ? v.toFixed(digits) : "–");
-    $("readout-x").textContent = fmt(odometry.pose.x, 3);
-    $("readout-y").textContent = fmt(odometry.pose.y, 3);
-    $("readout-theta").textContent = fmt((odometry.pose.theta * 180) / Math.PI, 1);
-    $("readout-v").textContent = fmt(odometry.twist.linear, 2);
-    $("readout-omega").textContent = fmt(odometry.twist.angular, 2);
-  }
+  telemetry.draw();
   setTimeout(() => requestAnimationFrame(animate), 50);
 }
 
@@ -263,6 +236,7 @@ function driveHint() {
   if (state.mode === "config") return "Config mode — switch to Run to drive";
   if (state.mode !== "run") return `Mode ${state.mode} — switch to Run to drive`;
   if (state.driver !== null && !state.youDrive) return "Another client drives — Take over";
+  if (!document.hasFocus()) return "Keyboard paused — click the panel to drive with the keys";
   return "";
 }
 

@@ -43,6 +43,21 @@ INIT_SCRIPT = """
       pressed: i === 4 && deadman, touched: i === 4 && deadman, value: i === 4 && deadman ? 1 : 0,
     })),
   });
+  // Every WebSocket the page opens, and how many velocity commands went out on each.
+  window.__sockets = [];
+  const NativeWebSocket = window.WebSocket;
+  window.WebSocket = class extends NativeWebSocket {
+    constructor(...args) {
+      super(...args);
+      this.velocitySends = 0;
+      window.__sockets.push(this);
+    }
+    send(data) {
+      if (String(data).includes("linear")) this.velocitySends += 1;
+      return super.send(data);
+    }
+  };
+  window.__teleopSocket = () => window.__sockets.filter((s) => s.url.includes("/ws/teleop")).at(-1);
   window.__setHidden = (hidden) => {
     if (hidden) {
       const hide = (name, value) =>
@@ -89,6 +104,9 @@ def server() -> Iterator[Server]:
             if time.monotonic() > deadline:
                 pytest.fail(f"server did not answer /api/health within {SERVER_START_TIMEOUT_S} s")
             time.sleep(0.1)
+        # The demo pushes its profile once the link is up; only then may a test change the mode.
+        wait_until(lambda: running.state()["link"]["connected"], 20, "the link to the emulator")
+        wait_until(lambda: running.state()["mode"] == "config", 20, "the profile pushed")
         yield running
     finally:
         running.http.close()
@@ -146,9 +164,9 @@ def driving(dashboard: Page, server: Server) -> Iterator[Page]:
     server.post("/api/emergency", {"active": False})
     if server.state()["mode"] != "run":
         response = server.post("/api/mode", {"mode": "run"})
-        assert response.status_code == 200, response.text
+        assert response.status_code == 200, (response.text, server.state())
     wait_until(lambda: dashboard.get_by_test_id("mode-value").inner_text() == "run", 10, "run mode")
-    wait_until(lambda: server.http.get("/api/odometry").status_code == 200, 10, "odometry")
+    wait_until(lambda: server.http.get("/api/odometry").status_code == 200, 20, "odometry")
     wait_until(server.is_stopped, 10, "robot stopped before the test")
     yield dashboard
     dashboard.evaluate("window.__fakePad = null; window.__setHidden(false)")

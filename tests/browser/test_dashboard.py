@@ -142,6 +142,44 @@ def test_hiding_the_tab_stops_the_robot(driving: Page, server: Server) -> None:
     driving.keyboard.up("KeyW")
 
 
+def test_losing_the_websocket_stops_and_reconnecting_never_moves(
+    driving: Page, server: Server
+) -> None:
+    driving.keyboard.down("KeyW")
+    wait_until(lambda: server.commanded_linear() > 0, what="a forward command")
+    sockets_before = driving.evaluate("window.__sockets.length")
+    driving.evaluate("window.__teleopSocket().close()")
+    wait_until(server.is_stopped, what="zero command after the teleop socket closed")
+    # The page reconnects by itself; W is still held but nothing is sent until it is pressed again.
+    wait_until(
+        lambda: (
+            driving.evaluate("window.__sockets.length") > sockets_before
+            and driving.evaluate("window.__teleopSocket().readyState") == 1
+        ),
+        what="the teleop socket reconnected",
+    )
+    driving.get_by_test_id("driver-status").get_by_text("You are driving").wait_for()
+    driving.wait_for_timeout(300)
+    assert driving.evaluate("window.__teleopSocket().velocitySends") == 0
+    assert server.is_stopped()
+    driving.keyboard.up("KeyW")
+
+
+def test_keys_typed_into_a_form_field_do_not_drive(driving: Page, server: Server) -> None:
+    driving.get_by_test_id("config-robot").locator("summary").click()
+    field = driving.get_by_test_id("robot-baseline")
+    field.click()
+    sends_before = driving.evaluate("window.__teleopSocket().velocitySends")
+    driving.keyboard.down("KeyW")
+    driving.wait_for_timeout(300)
+    driving.keyboard.up("KeyW")
+    assert "w" in field.input_value()
+    assert driving.evaluate("window.__teleopSocket().velocitySends") == sends_before
+    assert server.is_stopped()
+    field.press("Backspace")
+    driving.get_by_test_id("config-robot").locator("summary").click()
+
+
 def test_viser_scene_loads_and_connects(driving: Page, server: Server) -> None:
     viser = urlsplit(server.get("/api/info")["viser_url"])
     frame_element = driving.get_by_test_id("viser-frame")
@@ -158,11 +196,12 @@ def test_viser_scene_loads_and_connects(driving: Page, server: Server) -> None:
 
 def test_screenshot_while_driving(driving: Page, server: Server) -> None:
     tidy_for_screenshot(driving)
-    for key in ("Shift", "KeyW", "KeyA"):
-        driving.keyboard.down(key)
-    wait_until(lambda: server.commanded_linear() > 0, what="driving for the screenshot")
     start = server.pose()
-    wait_until(lambda: abs(turned(server, start)) > 0.5, what="some arc on the trail")
+    for key in ("Shift", "KeyW"):
+        driving.keyboard.down(key)
+    wait_until(lambda: forward_progress(server, start) > 0.4, what="a straight stretch")
+    driving.keyboard.down("KeyA")
+    wait_until(lambda: turned(server, start) > 1.5, what="an arc on the trail")
     path = REPO / "docs" / "dashboard.png"
     driving.screenshot(path=str(path))
     for key in ("KeyA", "KeyW", "Shift"):
