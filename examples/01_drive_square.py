@@ -24,6 +24,7 @@ from typing import Any
 from websockets.sync.client import connect
 
 RENEW_PERIOD = 0.1
+CHECK_PERIOD = 0.02
 TRANSIENT = (503, 504)
 """Link down / no answer: worth another try; anything else (409, 422) is not."""
 MAX_TRANSIENT = 5
@@ -53,15 +54,19 @@ class Api:
         """Command a velocity until done(), renewing it faster than the timeout."""
         end = time.monotonic() + 30.0
         transient = 0
+        renewed = -math.inf
         while not done():
-            if time.monotonic() > end:
+            now = time.monotonic()
+            if now > end:
                 raise SystemExit("no progress in 30 s: is the robot configured to move?")
-            command = {"linear": linear, "angular": angular}
-            status, body = self.call("POST", "/api/velocity", command)
-            transient = transient + 1 if status in TRANSIENT else 0
-            if status != 200 and (status not in TRANSIENT or transient > MAX_TRANSIENT):
-                raise SystemExit(f"velocity refused ({status}): {body}")
-            time.sleep(RENEW_PERIOD)
+            if now - renewed >= RENEW_PERIOD:
+                renewed = now
+                command = {"linear": linear, "angular": angular}
+                status, body = self.call("POST", "/api/velocity", command)
+                transient = transient + 1 if status in TRANSIENT else 0
+                if status != 200 and (status not in TRANSIENT or transient > MAX_TRANSIENT):
+                    raise SystemExit(f"velocity refused ({status}): {body}")
+            time.sleep(CHECK_PERIOD)
 
 
 class Odometry:
@@ -127,11 +132,12 @@ def main() -> int:
     printer.start()
     if not odometry.arrived.wait(5.0):
         raise SystemExit("no odometry from the WebSocket")
+    heading0 = pose_now(odometry)[2]
     try:
         for corner in range(4):
             print(f"side {corner + 1}", flush=True)
-            x0, y0, theta0 = pose_now(odometry)
-            start, goal = (x0, y0), theta0 + math.pi / 2
+            x0, y0, _ = pose_now(odometry)
+            start, goal = (x0, y0), heading0 + (corner + 1) * math.pi / 2
 
             def side_done(start: tuple[float, float] = start) -> bool:
                 return math.dist(pose_now(odometry)[:2], start) >= args.side
