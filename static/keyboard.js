@@ -49,6 +49,8 @@ export class KeyboardInput {
   }
 
   onKeyUp(event) {
+    // A button "clicks" on Space keyup: never let Space release the e-stop by accident.
+    if (event.code === "Space") event.preventDefault();
     if (!this.held.delete(event.code)) return;
     this.update();
   }

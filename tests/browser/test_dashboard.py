@@ -92,6 +92,11 @@ def test_space_and_button_latch_the_emergency_and_release_works(
     driving.keyboard.up("KeyW")
     assert server.state()["emergency"]["active"]
     assert server.is_stopped()
+    # Space on a focused Release button is still the e-stop, never a release.
+    driving.get_by_test_id("estop-release").focus()
+    driving.keyboard.press("Space")
+    driving.wait_for_timeout(300)
+    assert server.state()["emergency"]["active"]
 
     driving.get_by_test_id("estop-release").click()
     wait_until(lambda: not server.state()["emergency"]["active"], what="release")
