@@ -106,6 +106,9 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)
+    # Shutdown runs in reverse: zero the robot and close the port first (idempotent), then
+    # stop viser, then the emulator.
+    stack.callback(link.close)
 
 
 def _quiet_viser(host: str, port: int) -> Any:
@@ -142,3 +145,4 @@ async def _start_viser(app: FastAPI, settings: Settings, controller: RobotContro
             scene.update_truth(truth.x, truth.y, truth.theta)
 
     controller.add_pose_listener(on_pose)
+    stack.callback(controller.remove_pose_listener, on_pose)  # before viser stops

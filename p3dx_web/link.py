@@ -121,7 +121,8 @@ class RobotLink:
         with self._cond:
             self._stopping = True
             self._cond.notify_all()
-        self._thread.join(timeout=5.0)
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
 
     def pause(self, paused: bool = True) -> None:
         """Hold (or resume) all traffic: nothing is sent while paused, not even polls."""

@@ -114,6 +114,11 @@ class RobotController:
         """Call listener(x, y, theta) on the event loop for each new odometry."""
         self._pose_listeners.append(listener)
 
+    def remove_pose_listener(self, listener: Callable[[float, float, float], None]) -> None:
+        """Stop calling listener."""
+        if listener in self._pose_listeners:
+            self._pose_listeners.remove(listener)
+
     def state_changed(self) -> None:
         """Tell state listeners (call on the event loop)."""
         for listener in self._state_listeners:

@@ -100,3 +100,16 @@ def live_server(settings: Settings) -> Iterator[str]:
     finally:
         server.should_exit = True
         thread.join(timeout=10.0)
+
+
+OWNED_THREADS = frozenset({"p3dx-link", "p3dx-emulator", "test-uvicorn"})
+
+
+@pytest.fixture(autouse=True)
+def no_leaked_threads() -> Iterator[None]:
+    """Every link, emulator and server thread a test starts is gone when it ends."""
+    before = set(threading.enumerate())
+    yield
+    leaked = [t.name for t in threading.enumerate()
+              if t not in before and t.name in OWNED_THREADS and t.is_alive()]
+    assert leaked == []
