@@ -116,7 +116,7 @@ def run(quick: bool = False) -> list[Row]:
                 Row(f"{n} clients: delivery delay p50", percentile(tally.delays, 50) * 1e3, "ms"),
                 Row(f"{n} clients: delivery delay p99", percentile(tally.delays, 99) * 1e3, "ms"),
             ]
-        plain, _ = asyncio.run(measure(demo, 10, seconds))
+        before, _ = asyncio.run(measure(demo, 10, seconds))
         stalled = stalled_client(base)
         try:
             time.sleep(min(2.0, seconds))  # let its buffers fill
@@ -124,11 +124,15 @@ def run(quick: bool = False) -> list[Row]:
             health = httpx.get(base + "/api/health", timeout=10).status_code
         finally:
             stalled.close()
-    p99 = [percentile(t.delays, 99) for t in (plain, hindered)]
+        after, _ = asyncio.run(measure(demo, 10, seconds))
+    plain_p99 = (percentile(before.delays, 99) + percentile(after.delays, 99)) / 2
+    plain_messages = (before.messages + after.messages) / 2
+    stalled_p99 = percentile(hindered.delays, 99)
     rows += [
-        Row("10 clients + 1 stalled: delivery p99 / without it", p99[1] / p99[0], "ratio",
-            f"{p99[1] * 1e3:.2f} vs {p99[0] * 1e3:.2f} ms"),
+        Row("10 clients + 1 stalled: delivery p99 / without it", stalled_p99 / plain_p99, "ratio",
+            f"{stalled_p99 * 1e3:.2f} vs {plain_p99 * 1e3:.2f} ms (mean of runs before and after)"),
         Row("10 clients + 1 stalled: messages / without it",
-            hindered.messages / max(1, plain.messages), "ratio", f"health {health}"),
+            hindered.messages / max(1.0, plain_messages), "ratio",
+            f"/api/health answered {health} meanwhile"),
     ]
     return rows

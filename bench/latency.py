@@ -183,14 +183,18 @@ def _stats(label: str, values: list[float]) -> list[Row]:
 
 def run(quick: bool = False) -> list[Row]:
     """Item 4 of the issue; quick=True sends a handful of commands per rig."""
-    count = 8 if quick else 300
+    count, rounds = (8, 1) if quick else (150, 2)
     rows: list[Row] = []
-    measured: dict[float, tuple[list[float], list[float]]] = {}
+    measured: dict[float, tuple[list[float], list[float]]] = {20.0: ([], []), 100.0: ([], [])}
+    for index in range(rounds):  # the rates take turns, so load drift hits both alike
+        for hz in (20.0, 100.0):
+            with rig(hz) as r:
+                from_client, from_server = command_latencies(r, count)
+                measured[hz][0].extend(from_client)
+                measured[hz][1].extend(from_server)
+                if hz == 100.0 and index == rounds - 1:
+                    estop = estop_latencies(r, 3 if quick else 60)
     for hz in (20.0, 100.0):
-        with rig(hz) as r:
-            measured[hz] = command_latencies(r, count)
-            if hz == 100.0:
-                estop = estop_latencies(r, 3 if quick else 60)
         rows += _stats(f"teleop → wire at poll {hz:g} Hz, from server receipt", measured[hz][1])
         rows += _stats(f"teleop → wire at poll {hz:g} Hz, from client send", measured[hz][0])
     for q in (50, 99):
