@@ -9,6 +9,7 @@ from typing import Any
 
 import httpx
 import pytest
+from websockets.exceptions import InvalidStatus
 from websockets.sync.client import ClientConnection, connect
 
 from emulator.transport import EmulatorHandle
@@ -128,3 +129,18 @@ def test_teleop_drives_and_state_follows_emergency(base_url: str, board: Emulato
             state = next_of_type(socket, "state")
         socket.send(json.dumps({"linear": 0.3, "angular": 0.0}))
         assert "emergency" in next_of_type(socket, "error")["message"]
+
+
+def test_cross_origin_teleop_upgrade_and_post_are_refused(
+    base_url: str, board: EmulatorHandle
+) -> None:
+    """The access middleware is wired into create_app (its rules are tested in test_access)."""
+    evil = {"origin": "http://evil.example"}
+    with pytest.raises(InvalidStatus, match="403"):
+        connect(base_url.replace("http", "ws", 1) + "/ws/teleop", additional_headers=evil,
+                open_timeout=5)
+    before = len(sent(board, MessageType.ModeChange_Run))
+    assert httpx.post(base_url + "/api/mode", json={"mode": "run"}, headers=evil).status_code == 403
+    assert len(sent(board, MessageType.ModeChange_Run)) == before
+    own = {"origin": base_url}
+    assert httpx.post(base_url + "/api/mode", json={"mode": "run"}, headers=own).status_code == 200
