@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
 import socket
+import subprocess
+import sys
+import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +18,7 @@ import httpx
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
+SERVER_START_TIMEOUT_S = 45.0
 
 
 def free_port() -> int:
@@ -37,9 +43,17 @@ def wait_until(predicate: Callable[[], Any], timeout: float = 15.0, what: str = 
 class Server:
     """The running demo server: its base URL and a small HTTP client for checks from Python."""
 
-    def __init__(self, base_url: str) -> None:
+    def __init__(self, base_url: str, token: str | None = None) -> None:
         self.base_url = base_url
-        self.http = httpx.Client(base_url=base_url, timeout=10.0)
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self.http = httpx.Client(base_url=base_url, timeout=10.0, headers=headers)
+
+    def healthy(self) -> bool:
+        """True once GET /api/health answers 200."""
+        try:
+            return self.http.get("/api/health").status_code == 200
+        except httpx.HTTPError:
+            return False
 
     def get(self, path: str) -> Any:
         """GET a JSON document (asserting 200)."""
@@ -68,3 +82,40 @@ class Server:
         """True when the command on the wire is zero in both axes."""
         command = self.state()["command"]
         return math.isclose(command["linear"], 0.0) and math.isclose(command["angular"], 0.0)
+
+
+@contextlib.contextmanager
+def demo_server(*extra_args: str, token: str | None = None) -> Iterator[Server]:
+    """Run `p3dx_web.cli --demo` on free loopback ports for the block; then SIGINT it by PID."""
+    port, viser_port = free_port(), free_port()
+    command = [sys.executable, "-c", "import sys; from p3dx_web.cli import main; sys.exit(main())"]
+    command += ["--demo", "--host", "127.0.0.1", "--port", str(port)]
+    command += ["--viser-port", str(viser_port), *extra_args]
+    with tempfile.TemporaryFile() as log:
+        process = subprocess.Popen(
+            command, cwd=REPO, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        running = Server(f"http://127.0.0.1:{port}", token=token)
+        try:
+            deadline = time.monotonic() + SERVER_START_TIMEOUT_S
+            while not running.healthy():
+                if process.poll() is not None:
+                    log.seek(0)
+                    output = log.read().decode(errors="replace")[-2000:]
+                    pytest.fail(f"server exited with {process.returncode}: {output}")
+                if time.monotonic() > deadline:
+                    pytest.fail(f"no /api/health within {SERVER_START_TIMEOUT_S} s")
+                time.sleep(0.1)
+            # The demo pushes its profile once the link is up; only then may a test change mode.
+            wait_until(lambda: running.state()["link"]["connected"], 20, "the link to the emulator")
+            wait_until(lambda: running.state()["mode"] == "config", 20, "the profile pushed")
+            yield running
+        finally:
+            running.http.close()
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+                try:
+                    process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait(timeout=5)

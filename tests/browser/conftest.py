@@ -3,18 +3,13 @@
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
-import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import httpx
 import pytest
 from playwright.sync_api import Browser, Page, Playwright, sync_playwright
 
-from tests.browser.browser_support import REPO, Server, free_port, wait_until
+from tests.browser.browser_support import Server, demo_server, wait_until
 
 CHROMIUM = Path(os.environ.get("P3DX_CHROMIUM", "/usr/bin/chromium"))
 CHROMIUM_ARGS = [
@@ -28,7 +23,6 @@ CHROMIUM_ARGS = [
     "--disable-sync",
     "--disable-dev-shm-usage",
 ]
-SERVER_START_TIMEOUT_S = 45.0
 
 # Installed before the page's own scripts: a controllable fake gamepad (window.__fakePad,
 # null = none connected) and a switch to make the tab look hidden (window.__setHidden).
@@ -76,49 +70,9 @@ INIT_SCRIPT = """
 
 @pytest.fixture(scope="session")
 def server() -> Iterator[Server]:
-    """`p3dx_web.cli --demo` on free loopback ports; ended by its PID at teardown."""
-    port, viser_port = free_port(), free_port()
-    command = [sys.executable, "-c", "import sys; from p3dx_web.cli import main; sys.exit(main())"]
-    command += ["--demo", "--host", "127.0.0.1"]
-    command += ["--port", str(port), "--viser-port", str(viser_port)]
-    process = subprocess.Popen(
-        command,
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        start_new_session=True,
-    )
-    base_url = f"http://127.0.0.1:{port}"
-    running = Server(base_url)
-    try:
-        deadline = time.monotonic() + SERVER_START_TIMEOUT_S
-        while True:
-            if process.poll() is not None:
-                err = process.stderr.read().decode(errors="replace") if process.stderr else ""
-                pytest.fail(f"server exited with {process.returncode}: {err[-2000:]}")
-            try:
-                if running.http.get("/api/health").status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if time.monotonic() > deadline:
-                pytest.fail(f"server did not answer /api/health within {SERVER_START_TIMEOUT_S} s")
-            time.sleep(0.1)
-        # The demo pushes its profile once the link is up; only then may a test change the mode.
-        wait_until(lambda: running.state()["link"]["connected"], 20, "the link to the emulator")
-        wait_until(lambda: running.state()["mode"] == "config", 20, "the profile pushed")
+    """The demo server shared by the dashboard tests."""
+    with demo_server() as running:
         yield running
-    finally:
-        running.http.close()
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(timeout=5)
-        if process.stderr:
-            process.stderr.close()
 
 
 @pytest.fixture(scope="session")
