@@ -9,7 +9,7 @@ Rules (README, "Safety and access"):
   (evil.example resolving to 127.0.0.1) gets 403 too.
 - With a token, every changing request needs it: `Authorization: Bearer <token>` or `?token=`.
   Reads stay open unless `private` is set; `/api/health` and the static page always stay open.
-- Request bodies over `max_body` bytes get 413.
+- Request bodies over `max_body` bytes get 413 (declared or streamed).
 """
 
 from __future__ import annotations
@@ -153,25 +153,13 @@ class AccessMiddleware:
             if not declared.isdigit() or int(declared) > self.policy.max_body:
                 await _send_json(send, 413, {"detail": "request body too large"})
                 return
-            await self._call_limited(scope, receive, send)
-            return
+            if "content-length" not in headers:
+                body = await _read_body(receive, self.policy.max_body)
+                if body is None:
+                    await _send_json(send, 413, {"detail": "request body too large"})
+                    return
+                receive = _replay(body, receive)
         await self.app(scope, receive, send)
-
-    async def _call_limited(self, scope: Scope, receive: Receive, send: Send) -> None:
-        """Run the app with a streamed-body limit; answer 413 if it trips before a response."""
-        started = False
-
-        async def tracking_send(message: Message) -> None:
-            nonlocal started
-            started = started or message["type"] == "http.response.start"
-            await send(message)
-
-        try:
-            await self.app(scope, _limited(receive, self.policy.max_body), tracking_send)
-        except BodyTooLarge:
-            if started:
-                raise
-            await _send_json(send, 413, {"detail": "request body too large"})
 
     def refusal(self, scope: Scope) -> tuple[int, str] | None:
         """(status, reason) if the request is refused, else None."""
@@ -190,24 +178,35 @@ class AccessMiddleware:
         return None
 
 
-class BodyTooLarge(Exception):
-    """A request body grew past the limit while streaming."""
-
-
-def _limited(receive: Receive, limit: int) -> Receive:
-    """Wrap receive so a streamed body larger than limit raises BodyTooLarge."""
-    seen = 0
-
-    async def wrapped() -> Message:
-        nonlocal seen
+async def _read_body(receive: Receive, limit: int) -> bytes | None:
+    """Read a streamed (chunked) body whole; None if it grows past limit."""
+    chunks: list[bytes] = []
+    size = 0
+    while True:
         message = await receive()
-        if message["type"] == "http.request":
-            seen += len(message.get("body", b""))
-            if seen > limit:
-                raise BodyTooLarge(f"request body over {limit} bytes")
-        return message
+        if message["type"] != "http.request":
+            return b"".join(chunks)
+        chunk = message.get("body", b"")
+        size += len(chunk)
+        if size > limit:
+            return None
+        chunks.append(chunk)
+        if not message.get("more_body", False):
+            return b"".join(chunks)
 
-    return wrapped
+
+def _replay(body: bytes, receive: Receive) -> Receive:
+    """A receive that yields body once, then defers to the real one (for disconnects)."""
+    done = False
+
+    async def replayed() -> Message:
+        nonlocal done
+        if done:
+            return await receive()
+        done = True
+        return {"type": "http.request", "body": body, "more_body": False}
+
+    return replayed
 
 
 async def _send_json(send: Send, status: int, body: dict[str, Any]) -> None:

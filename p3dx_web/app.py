@@ -124,7 +124,9 @@ async def _start_viser(app: FastAPI, settings: Settings, controller: RobotContro
     """The 3D scene: a viser server on the API's host, a RobotScene following odometry."""
     server = await asyncio.to_thread(_quiet_viser, settings.host, settings.viser_port)
     stack.callback(server.stop)
-    shown_host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
+    # A wildcard host stays in the URL: the page puts its own host name in its place, so a
+    # LAN browser embeds the scene from the machine it reached, not from its own loopback.
+    shown_host = "[::]" if settings.host == "::" else settings.host
     app.state.viser_url = f"http://{shown_host}:{server.get_port()}/"
     try:
         from .scene import RobotScene

@@ -17,6 +17,10 @@ from .profile import ProfileError, load_requests
 from .settings import Settings
 
 
+WS_MAX_MESSAGE = 64 * 1024
+"""bytes: the largest WebSocket message uvicorn accepts (teleop messages are ~40 bytes)."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface; every flag left out keeps the env/default value."""
     parser = argparse.ArgumentParser(prog="p3dx-web", description=__doc__,
@@ -66,7 +70,7 @@ async def serve(settings: Settings) -> bool:
 
     Return False if it never started (port taken, lifespan failed)."""
     config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
-                            log_level="warning", lifespan="on")
+                            log_level="warning", lifespan="on", ws_max_size=WS_MAX_MESSAGE)
     server = uvicorn.Server(config)
     task = asyncio.create_task(server.serve())
     while not server.started and not task.done():

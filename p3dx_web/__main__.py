@@ -1,0 +1,7 @@
+"""`python -m p3dx_web`: the same as the `p3dx-web` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
