@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 import struct
+from pathlib import Path
 from urllib.parse import urlsplit
 
 import pytest
@@ -199,7 +201,8 @@ def test_viser_scene_loads_and_connects(driving: Page, server: Server) -> None:
     assert frame.get_by_text("Inactive", exact=True).count() == 0
 
 
-def test_screenshot_while_driving(driving: Page, server: Server) -> None:
+def test_screenshot_while_driving(driving: Page, server: Server, tmp_path: Path) -> None:
+    """A screenshot while driving; P3DX_UPDATE_SCREENSHOT=1 writes it to docs/dashboard.png."""
     tidy_for_screenshot(driving)
     start = server.pose()
     for key in ("Shift", "KeyW"):
@@ -207,7 +210,8 @@ def test_screenshot_while_driving(driving: Page, server: Server) -> None:
     wait_until(lambda: forward_progress(server, start) > 0.4, what="a straight stretch")
     driving.keyboard.down("KeyA")
     wait_until(lambda: turned(server, start) > 1.5, what="an arc on the trail")
-    path = REPO / "docs" / "dashboard.png"
+    update = os.environ.get("P3DX_UPDATE_SCREENSHOT") == "1"
+    path = REPO / "docs" / "dashboard.png" if update else tmp_path / "dashboard.png"
     driving.screenshot(path=str(path))
     for key in ("KeyA", "KeyW", "Shift"):
         driving.keyboard.up(key)
