@@ -1,15 +1,18 @@
-"""Command latency: a `/ws/teleop` message → its Run_SetVelocity frame at the board, and e-stop.
+"""Command latency: a `/ws/teleop` message → its Run_SetVelocity frame at the port, and e-stop.
 
 Everything runs in this process so one clock (`time.perf_counter`) stamps both ends: the real
 app under uvicorn in a thread, the emulator behind `serve_pty` at 115200 baud in its thread,
 and the clients here. The start is taken twice: when the client sends (loopback), and when
 `TeleopHub.handle` (or `RobotController.emergency`) gets the message on the server (a thin
-wrapper set on the live instance). The end is when the frame's first byte reaches the
-emulator (`StampedEmulator`), i.e. when it left the server's serial port.
+wrapper set on the live instance). The end is when the link thread hands the frame to its
+serial port's `write` (the pyserial port the link opens is wrapped from outside). The board
+side cannot give a first-byte time: with `baud` the transport feeds a window only once its
+last byte is due, 3.56 ms after the first.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import random
 import struct
@@ -20,15 +23,16 @@ from contextlib import contextmanager
 from typing import Any
 
 import httpx
+import serial
 from websockets.sync.client import ClientConnection, connect
 
-from emulator import DEMO_PROFILE_PATH, EmulatorConfig
+from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
 from emulator.transport import serve_pty
 from p3dx_web.settings import Settings
-from protocol import MessageType
+from protocol import FRAME_SIZE, MessageType, ProtocolError, decode
 
 from .common import Row, percentile
-from .rig import StampedEmulator, enter_run, live_server, wait_for
+from .rig import enter_run, live_server, wait_for
 
 FRAME_MS = 41 * 10 / 115200 * 1e3
 
@@ -47,8 +51,8 @@ def _velocity_is(linear: float) -> Callable[[Any], bool]:
 class Rig:
     """Server + paced emulator at one poll rate, in Run, with server-side receipt stamps."""
 
-    def __init__(self, board: StampedEmulator, url: str, app: Any) -> None:
-        self.board = board
+    def __init__(self, written: list[tuple[float, Any]], url: str, app: Any) -> None:
+        self.written = written
         self.url = url
         self.app = app
         self.received: dict[str, float] = {}
@@ -81,47 +85,66 @@ class Rig:
 
     @property
     def mark(self) -> int:
-        """How many frames the board has taken so far (take it just before sending)."""
-        return len(self.board.arrivals)
+        """How many frames the link has written so far (take it just before sending)."""
+        return len(self.written)
 
     def arrival(self, start: int, after: float, match: Callable[[Any], bool],
                 timeout: float = 2.0) -> float:
-        """perf_counter when the first frame after `after` matching reached the board."""
+        """perf_counter when the first frame after `after` matching was written to the port."""
         deadline = time.perf_counter() + timeout
         index = max(0, start - 2)
         while True:
-            fresh = self.board.arrivals[index:]
+            fresh = self.written[index:]
             for stamp, message in fresh:
                 if stamp >= after and message is not None and match(message):
                     return stamp
             index += len(fresh)
             if time.perf_counter() > deadline:
-                raise RuntimeError("bench: the frame never reached the board")
+                raise RuntimeError("bench: the frame was never written to the port")
             time.sleep(0.0005)
 
 
 @contextmanager
 def rig(poll_hz: float) -> Iterator[Rig]:
-    """The live rig at poll_hz, in Run mode."""
-    board = StampedEmulator(EmulatorConfig(watchdog_ms=600_000))
-    with serve_pty(board, baud=115200) as handle:
-        values: dict[str, Any] = {
-            "serial": handle.url, "viser": False, "poll_hz": poll_hz,
-            "profile": DEMO_PROFILE_PATH, "command_timeout": 2.0,
-            "max_linear_accel": 1e4, "max_angular_accel": 1e4,  # no ramp: one frame per command
-        }
-        settings = Settings(**values)
-        with live_server(settings) as (url, app):
-            controller = app.state.controller
-            wait_for(lambda: controller.link.ready and controller.mode.value == "config",
-                     what="config mode")
-            enter_run(url)
-            wait_for(lambda: controller.mode.value == "run", what="run mode")
-            yield Rig(board, url, app)
+    """The live rig at poll_hz, in Run mode, its serial port's writes stamped."""
+    written: list[tuple[float, Any]] = []
+    original = serial.serial_for_url
+
+    def stamped_for_url(*args: Any, **kwargs: Any) -> Any:
+        port = original(*args, **kwargs)
+        write = port.write
+
+        def stamped_write(data: bytes) -> Any:
+            stamp = time.perf_counter()
+            if len(data) == FRAME_SIZE:
+                with contextlib.suppress(ProtocolError):
+                    written.append((stamp, decode(data)))
+            return write(data)
+
+        port.write = stamped_write
+        return port
+
+    serial.serial_for_url = stamped_for_url
+    try:
+        with serve_pty(Emulator(EmulatorConfig(watchdog_ms=600_000)), baud=115200) as handle:
+            values: dict[str, Any] = {
+                "serial": handle.url, "viser": False, "poll_hz": poll_hz,
+                "profile": DEMO_PROFILE_PATH, "command_timeout": 2.0,
+                "max_linear_accel": 1e4, "max_angular_accel": 1e4,  # no ramp: one frame each
+            }
+            with live_server(Settings(**values)) as (url, app):
+                controller = app.state.controller
+                wait_for(lambda: controller.link.ready and controller.mode.value == "config",
+                         what="config mode")
+                enter_run(url)
+                wait_for(lambda: controller.mode.value == "run", what="run mode")
+                yield Rig(written, url, app)
+    finally:
+        serial.serial_for_url = original
 
 
 def command_latencies(r: Rig, count: int) -> tuple[list[float], list[float]]:
-    """(from client send, from server receipt) → SetVelocity at the board, seconds each."""
+    """(from client send, from server receipt) → SetVelocity written to the port, seconds."""
     rng = random.Random(1)
     from_client, from_server = [], []
     with r.socket() as socket:

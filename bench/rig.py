@@ -1,4 +1,4 @@
-"""Test rigs the benchmarks share: a time-stamping emulator, a live server, a demo process."""
+"""Rigs the benchmarks share: a live server in a thread, a demo process, child-process probes."""
 
 from __future__ import annotations
 
@@ -16,46 +16,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Self
 
-from emulator import Emulator, EmulatorConfig
-from protocol import Message
-
 ROOT = Path(__file__).resolve().parents[1]
 READY = re.compile(r"p3dx-web: dashboard at (http://127\.0\.0\.1:\d+/)")
 CLI = "from p3dx_web.cli import main; raise SystemExit(main())"
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
-
-
-class StampedEmulator(Emulator):
-    """The real emulator, also noting `time.perf_counter()` when each window's first byte came."""
-
-    def __init__(self, config: EmulatorConfig | None = None) -> None:
-        super().__init__(config)
-        self.arrivals: list[tuple[float, Message | None]] = []
-        """(perf_counter of the window's first byte, decoded message); append-only."""
-        self._window_start = 0.0
-        self._chunk_stamp = 0.0
-        self._windows_in_chunk = 0
-        handle_window = self.firmware.handle_window
-
-        def stamped(window: bytes, now_ms: int) -> tuple[bytes, Message | None]:
-            frame, message = handle_window(window, now_ms)
-            first = self._windows_in_chunk == 0
-            self.arrivals.append((self._window_start if first else self._chunk_stamp, message))
-            self._windows_in_chunk += 1
-            return frame, message
-
-        self.firmware.handle_window = stamped  # type: ignore[method-assign]
-
-    def feed(self, data: bytes) -> bytes:
-        """Stamp, then hand the bytes to the firmware unchanged."""
-        self._chunk_stamp = time.perf_counter()
-        self._windows_in_chunk = 0
-        if self.pending_bytes == 0:
-            self._window_start = self._chunk_stamp
-        out = super().feed(data)
-        if self._windows_in_chunk and self.pending_bytes:
-            self._window_start = self._chunk_stamp
-        return out
 
 
 def wait_for(predicate: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
