@@ -1,7 +1,9 @@
 # Sourced by demo.sh and test.sh: make .venv and install the project into it when needed.
-# Usage: source scripts/bootstrap.sh [extra]   (extra: "test" adds the test dependencies)
+# Usage: source scripts/bootstrap.sh runtime|test   ("test" adds the test dependencies).
+# Always name one: a sourced script without arguments would see the caller's arguments.
 set -euo pipefail
-_extra="${1:-}"
+_extra="${1:?bootstrap.sh needs runtime or test}"
+[ "$_extra" = runtime ] && _extra=""
 _python="${PYTHON:-python3}"
 if [ ! -x .venv/bin/python ]; then
     echo "bootstrap: creating .venv" >&2
