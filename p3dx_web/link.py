@@ -10,6 +10,8 @@ answer that calls for them, before anything else. Timeouts, late bytes, UART-err
 and realigning the board's 41-byte window are `wire.FramedPort`'s job. If the port fails, pending
 requests fail with `LinkClosed` and the port is reopened with backoff; on the way back up the
 link learns the mode by probing, zero first (and Emergency_Begin first if the e-stop is latched).
+The same re-learning follows a stall (the board fell silent, then spoke again: it may have reset).
+Unsolicited frames (fault pin, UART errors) become `LinkEvent`s for the event listeners.
 """
 
 from __future__ import annotations
@@ -36,11 +38,12 @@ from protocol import (
 
 from .command import Twist
 from .mode import STATUS_TYPES, Followup, ModeTracker, RobotMode
-from .wire import FramedPort, LinkClosed, LinkError, LinkStats, LinkTimeout
+from .wire import FramedPort, LinkClosed, LinkError, LinkEvent, LinkStats, LinkTimeout
 
-__all__ = ["LinkClosed", "LinkError", "LinkStats", "LinkTimeout", "RobotLink"]
+__all__ = ["LinkClosed", "LinkError", "LinkEvent", "LinkStats", "LinkTimeout", "RobotLink"]
 
 FIRMWARE_DEFAULT_LED = ConfigLed(11.5, 12.5, 0.05, 200)
+RECENT_EVENTS = 20
 
 
 @dataclass
@@ -93,6 +96,9 @@ class RobotLink:
         self._odometry_listeners: list[OdometryListener] = []
         self._result_listeners: list[ResultListener] = []
         self._state_listeners: list[Callable[[], None]] = []
+        self._event_listeners: list[Callable[[LinkEvent], None]] = []
+        self.events: deque[LinkEvent] = deque(maxlen=RECENT_EVENTS)
+        """The most recent unsolicited frames, oldest first."""
         self._thread = threading.Thread(target=self._run, name="p3dx-link", daemon=True)
 
     @property
@@ -111,6 +117,10 @@ class RobotLink:
     def add_state_listener(self, listener: Callable[[], None]) -> None:
         """Call listener() from the link thread when connected or mode change."""
         self._state_listeners.append(listener)
+
+    def add_event_listener(self, listener: Callable[[LinkEvent], None]) -> None:
+        """Call listener(event) from the link thread for every unsolicited frame."""
+        self._event_listeners.append(listener)
 
     def start(self) -> None:
         """Start the link thread (it opens the port and keeps it open)."""
@@ -160,6 +170,7 @@ class RobotLink:
         while not self._stopping:
             if self._wire is None:
                 if not self._open():
+                    self.stats.open_failures += 1
                     with self._cond:
                         self._cond.wait(backoff)
                     backoff = min(backoff * 2.0, 1.0)
@@ -170,7 +181,12 @@ class RobotLink:
                     self._link_up()
                 job = self._next_job()
                 if job is not None:
+                    stalled = self.stats.stalled
                     self._execute(job)
+                    if self._wire is not None and self._wire.recovered:
+                        self._learn_mode()
+                    elif self.stats.stalled != stalled:
+                        self._notify_state()
             except (serial.SerialException, OSError) as exc:
                 self._link_down(exc)
         self._shutdown()
@@ -182,13 +198,20 @@ class RobotLink:
             )
         except (serial.SerialException, OSError, ValueError):
             return False
-        self._wire = FramedPort(port, crc=self._crc, timeout=self._timeout, stats=self.stats)
+        self._wire = FramedPort(port, crc=self._crc, timeout=self._timeout, stats=self.stats,
+                                on_event=self._on_unsolicited)
         return True
 
     def _link_up(self) -> None:
-        self.tracker.reset()
         with self._cond:
             self.connected = True
+        self._learn_mode()
+
+    def _learn_mode(self) -> None:
+        """Forget the mode, then learn it again: e-stop if latched, zero first, probe, profile."""
+        if self._wire is not None:
+            self._wire.recovered = False
+        self.tracker.reset()
         self._notify_state()
         if self.estop_latched:
             self._execute(_Job(EmergencyBegin()))
@@ -318,6 +341,12 @@ class RobotLink:
     def _notify_state(self) -> None:
         for listener in self._state_listeners:
             listener()
+
+    def _on_unsolicited(self, frame: Response) -> None:
+        event = LinkEvent.of(frame, time.time())
+        self.events.append(event)
+        for listener in self._event_listeners:
+            listener(event)
 
 
 def _fail(job: _Job, exc: LinkError) -> None:

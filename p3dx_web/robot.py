@@ -2,7 +2,8 @@
 
 It joins the link (thread) to the arbiter and the API: velocity commands go through the
 `CommandArbiter` under a lock (the link thread asks it for the next velocity each poll),
-answers update the last accepted config, and odometry and state changes are handed to the
+answers update the last accepted config, and odometry, state changes and link events
+(fault pin, UART errors: every held command is dropped, zero goes out) are handed to the
 event loop with `call_soon_threadsafe` and fanned out to subscribers.
 """
 
@@ -34,7 +35,7 @@ from protocol import (
 )
 
 from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
-from .link import LinkClosed, RobotLink
+from .link import LinkClosed, LinkEvent, RobotLink
 from .mode import RobotMode
 from .settings import Settings
 
@@ -92,10 +93,12 @@ class RobotController:
         self._odometry_queues: set[asyncio.Queue[str]] = set()
         self._state_listeners: list[Callable[[], None]] = []
         self._pose_listeners: list[Callable[[float, float, float], None]] = []
+        self._event_listeners: list[Callable[[dict[str, Any]], None]] = []
         link.velocity_provider = self._provide_velocity
         link.add_result_listener(self._on_result)
         link.add_odometry_listener(self._on_status)
         link.add_state_listener(self._on_link_state)
+        link.add_event_listener(self._on_link_event)
 
     @property
     def mode(self) -> RobotMode:
@@ -109,6 +112,10 @@ class RobotController:
     def add_state_listener(self, listener: Callable[[], None]) -> None:
         """Call listener() on the event loop when mode, connection, e-stop or driver change."""
         self._state_listeners.append(listener)
+
+    def add_event_listener(self, listener: Callable[[dict[str, Any]], None]) -> None:
+        """Call listener(event) on the event loop for each unsolicited frame (`LinkEvent`)."""
+        self._event_listeners.append(listener)
 
     def add_pose_listener(self, listener: Callable[[float, float, float], None]) -> None:
         """Call listener(x, y, theta) on the event loop for each new odometry."""
@@ -130,6 +137,8 @@ class RobotController:
         """Record a command from source and push the arbiter's output to the wire now."""
         if self.arbiter.latched:
             raise CommandRefused("the emergency stop is latched; release it first")
+        if not self.link.connected:
+            raise LinkClosed(f"serial link {self.link.url} is down")
         if self.mode is not RobotMode.RUN:
             raise CommandRefused(f"velocity needs Run mode; the robot is in {self.mode.value}")
         now = time.monotonic()
@@ -210,6 +219,16 @@ class RobotController:
                 self.arbiter.clear()  # nothing resumes by itself after this
                 self.arbiter.mark_zero_pending()
         self._loop.call_soon_threadsafe(self.state_changed)
+
+    def _on_link_event(self, event: LinkEvent) -> None:
+        with self._lock:
+            self.arbiter.clear()  # the firmware stopped the motors: nothing resumes by itself
+            self.arbiter.mark_zero_pending()
+        self._loop.call_soon_threadsafe(self._publish_event, event.as_dict())
+
+    def _publish_event(self, event: dict[str, Any]) -> None:
+        for listener in self._event_listeners:
+            listener(event)
 
     def _on_status(self, status: Response, stamp: float) -> None:
         self._seq += 1

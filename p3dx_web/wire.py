@@ -9,14 +9,18 @@ first sign is a timeout, then every request is answered Error_UART_Crc (protocol
 "Misalignment"). So two CRC-error answers in a row — never a timeout alone, which may just
 be a slow answer — trigger realignment: single filler bytes until one draws an answer.
 An answer with a UART error (4–10) means the firmware did nothing, so the request is sent
-again (at most `UART_RETRIES` times). Unsolicited fault frames (Error_FaultPinTriggered)
-are counted and never taken as answers.
+again (at most `UART_RETRIES` times). Unsolicited frames — Response{Error_FaultPinTriggered}
+and every type-0 (UART error) frame — are counted, handed to `on_event`, and never taken as
+answers. `STALL_TIMEOUTS` timeouts in a row mark the link stalled (silent board); the first
+answer after a stall may be a stale one from a backlog, so it is not trusted: the line is
+drained until quiet and `recovered` tells the owner to re-learn the mode.
 """
 
 from __future__ import annotations
 
 import contextlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import serial
@@ -25,6 +29,14 @@ from protocol import FRAME_SIZE, FrameReader, MessageType, Request, Response, Re
 
 FILLER = b"\x00"
 MAX_FILLERS = 41
+"""A misaligned board needs at most 40 (protocol.md); the 41st covers a board that was aligned
+after all (two corrupted requests in a row), which 41 fillers leave aligned again."""
+FILLER_WAIT_MIN = 0.005
+"""s: the shortest wait for the answer a filler may draw (the wait is 2 × RTT, at most the
+transaction timeout); a late answer only costs one more realignment."""
+STALL_TIMEOUTS = 3
+QUIET_DRAIN_MAX = 1.0
+"""s: the longest a post-stall drain waits for the line to go quiet."""
 RTT_SMOOTHING = 0.1
 UART_RETRIES = 2
 UART_ERRORS = frozenset(range(int(Result.Error_UART_Crc), int(Result.Error_UART_Overrun) + 1))
@@ -53,21 +65,58 @@ class LinkStats:
     resyncs: int = 0
     realigns: int = 0
     faults: int = 0
+    uart_errors: int = 0
+    board_crc_errors: int = 0
+    """Answers Error_UART_Crc: the board saw a bad frame (or a misaligned window)."""
+    fillers: int = 0
+    last_realign_fillers: int = 0
+    stalls: int = 0
+    stalled: bool = False
+    """STALL_TIMEOUTS or more timeouts in a row, nothing heard since."""
     reconnects: int = 0
+    open_failures: int = 0
     rtt_ms: float | None = None
+
+
+@dataclass(frozen=True)
+class LinkEvent:
+    """An unsolicited frame from the board: the fault pin, or a type-0 UART error frame."""
+
+    kind: str
+    """"fault_pin" or "uart_error"."""
+    result: str
+    code: int
+    stamp: float
+    """Unix time it was read."""
+
+    @classmethod
+    def of(cls, frame: Response, stamp: float) -> LinkEvent:
+        """The event a fault or UART-error frame stands for."""
+        code = int(frame.result)
+        name = Result(code).name if code in Result._value2member_map_ else f"Unknown_{code}"
+        kind = "uart_error" if frame.type is MessageType.None_ else "fault_pin"
+        return cls(kind, name, code, stamp)
+
+    def as_dict(self) -> dict[str, str | int | float]:
+        """The event as the API shows it."""
+        return {"kind": self.kind, "result": self.result, "code": self.code, "stamp": self.stamp}
 
 
 class FramedPort:
     """An open port plus the host-side framer; `transact` raises serial errors to the caller."""
 
     def __init__(self, port: serial.SerialBase, *, crc: bool, timeout: float,
-                 stats: LinkStats) -> None:
+                 stats: LinkStats, on_event: Callable[[Response], None] | None = None) -> None:
         self.port = port
         self._crc = crc
         self._timeout = timeout
         self.stats = stats
+        self.on_event = on_event
+        self.recovered = False
+        """Set when an answer ended a stall; the owner clears it after re-learning the mode."""
         self._reader = FrameReader()
         self._crc_streak = 0
+        self._timeout_streak = 0
         self._reader_crc_base = stats.crc_errors
         self._reader_resync_base = stats.resyncs
 
@@ -95,13 +144,24 @@ class FramedPort:
         answer = self._await_answer(sent + self._timeout)
         if answer is None:
             self.stats.timeouts += 1
+            self._timeout_streak += 1
+            if self._timeout_streak >= STALL_TIMEOUTS and not self.stats.stalled:
+                self.stats.stalled = True
+                self.stats.stalls += 1
             self._drain()
+            return None
+        self._timeout_streak = 0
+        if self.stats.stalled:
+            self._drain_until_quiet()  # this answer may belong to a request long gone
+            self.stats.stalled = False
+            self.recovered = True
             return None
         rtt = (time.monotonic() - sent) * 1000.0
         previous = self.stats.rtt_ms
         self.stats.rtt_ms = rtt if previous is None else (
             (1 - RTT_SMOOTHING) * previous + RTT_SMOOTHING * rtt)
         if int(answer.result) == Result.Error_UART_Crc:
+            self.stats.board_crc_errors += 1
             self._crc_streak += 1
             if self._crc_streak >= 2:
                 self._crc_streak = 0
@@ -111,10 +171,14 @@ class FramedPort:
         return answer
 
     def _await_answer(self, deadline: float) -> Response | None:
+        """The first answer to arrive before deadline (bytes read frame by frame, none lost)."""
         while True:
             data = self.port.read(max(1, FRAME_SIZE - self._reader.pending))
-            for message in self._absorb(data):
-                return message
+            answers = self._absorb(data)
+            if answers:
+                # read() stops at one frame's worth of bytes, so this is at most one answer
+                # and anything after it stays in the port for the next absorb.
+                return answers[0]
             if time.monotonic() >= deadline:
                 return None
 
@@ -126,11 +190,15 @@ class FramedPort:
         for message in self._reader.feed(data):
             assert isinstance(message, Response)
             self.stats.rx_frames += 1
-            fault = message.result == Result.Error_FaultPinTriggered
-            if fault and message.type is MessageType.Response:
+            if message.type is MessageType.None_:
+                self.stats.uart_errors += 1
+            elif message.result == Result.Error_FaultPinTriggered:
                 self.stats.faults += 1
+            else:
+                answers.append(message)
                 continue
-            answers.append(message)
+            if self.on_event is not None:
+                self.on_event(message)
         self.stats.crc_errors = self._reader_crc_base + self._reader.crc_errors
         self.stats.resyncs = self._reader_resync_base + self._reader.resyncs
         return answers
@@ -142,13 +210,28 @@ class FramedPort:
             self._absorb(self.port.read(self.port.in_waiting))
         self._reader.clear()
 
+    def _drain_until_quiet(self) -> None:
+        """Read (and absorb) until no byte came for one timeout, then drop what is buffered."""
+        end = time.monotonic() + QUIET_DRAIN_MAX
+        quiet_since = time.monotonic()
+        while time.monotonic() < end and time.monotonic() - quiet_since < self._timeout:
+            data = self.port.read(max(1, self.port.in_waiting))
+            if data:
+                self._absorb(data)
+                quiet_since = time.monotonic()
+        self._reader.clear()
+
     def _realign(self) -> None:
         """Send single filler bytes until one draws an answer: the board's window is aligned."""
         self.stats.realigns += 1
         port = self.port
-        for _ in range(MAX_FILLERS):
+        rtt = (self.stats.rtt_ms or 1000.0 * self._timeout) / 1000.0
+        wait = min(self._timeout, max(FILLER_WAIT_MIN, 2.0 * rtt))
+        for sent in range(1, MAX_FILLERS + 1):
             port.write(FILLER)
-            deadline = time.monotonic() + self._timeout
+            self.stats.fillers += 1
+            self.stats.last_realign_fillers = sent
+            deadline = time.monotonic() + wait
             while time.monotonic() < deadline:
                 if port.read(max(1, port.in_waiting)):
                     time.sleep(self._timeout / 2)

@@ -1,5 +1,10 @@
 """WebSockets: `/ws/odometry` (fan-out, bounded queue per client) and `/ws/teleop` (drive).
 
+An odometry client that stops reading loses the oldest messages (its queue is bounded) and,
+once one send has been stuck for `SLOW_CLIENT_TIMEOUT` s, is dropped; nobody else waits for it.
+Teleop clients get state messages (mode, e-stop, driver, connected, stalled) and an
+`{"type": "event", "kind": "fault_pin" | "uart_error", ...}` for each unsolicited frame.
+
 `admit()` is the access seam: every handler calls it first; the access layer (issue 6)
 plugs a guard into `app.state.websocket_guard(websocket, control) -> bool`.
 """
@@ -16,11 +21,14 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from pydantic import ValidationError
 
 from .command import TELEOP, DriverSeat
+from .link import LinkClosed
 from .robot import CommandRefused, RobotController, consume
 from .schemas import VelocityRequest
 
 router = APIRouter(tags=["websocket"])
 MAX_TELEOP_MESSAGE = 1024
+SLOW_CLIENT_TIMEOUT = 5.0
+"""s a single odometry send may stay blocked (the client stopped reading) before it is dropped."""
 
 
 async def admit(websocket: WebSocket, *, control: bool) -> bool:
@@ -49,7 +57,9 @@ async def odometry_stream(websocket: WebSocket) -> None:
                     return
                 receiver = asyncio.create_task(websocket.receive())
                 continue
-            await websocket.send_text(getter.result())
+            await asyncio.wait_for(websocket.send_text(getter.result()), SLOW_CLIENT_TIMEOUT)
+    except TimeoutError:
+        pass  # a client that stopped reading: drop it (uvicorn closes the transport)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
@@ -66,6 +76,7 @@ class TeleopHub:
         self.seat = DriverSeat()
         self.outboxes: dict[str, asyncio.Queue[dict[str, Any]]] = {}
         controller.add_state_listener(self.broadcast)
+        controller.add_event_listener(self.broadcast_event)
 
     def state_for(self, client: str) -> dict[str, Any]:
         """The state message as client sees it."""
@@ -75,6 +86,7 @@ class TeleopHub:
             "emergency": controller.emergency_state()["active"],
             "driver": self.seat.driver, "you": client, "you_drive": self.seat.driver == client,
             "connected": controller.link.connected,
+            "stalled": controller.link.stats.stalled,
         }
 
     def broadcast(self) -> None:
@@ -82,6 +94,11 @@ class TeleopHub:
         self.controller.driver = self.seat.driver
         for client, outbox in self.outboxes.items():
             outbox.put_nowait(self.state_for(client))
+
+    def broadcast_event(self, event: dict[str, Any]) -> None:
+        """Tell every client about an unsolicited frame from the board (fault pin, UART error)."""
+        for outbox in self.outboxes.values():
+            outbox.put_nowait({"type": "event", **event})
 
     def join(self, client: str) -> asyncio.Queue[dict[str, Any]]:
         """Register client (it drives if nobody does) and tell everyone."""
@@ -127,7 +144,7 @@ class TeleopHub:
                     f"{settings.max_angular} rad/s)")
         try:
             consume(self.controller.command(TELEOP, command.linear, command.angular))
-        except CommandRefused as exc:
+        except (CommandRefused, LinkClosed) as exc:
             return str(exc)
         return None
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request
@@ -34,18 +35,15 @@ async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
 
 @router.get("/state")
 async def state(controller: Controller) -> dict[str, Any]:
-    """Mode, link counters, latest odometry, last accepted config, command, e-stop, driver."""
+    """Mode, link counters (`stalled`: the board went silent), recent unsolicited frames
+    (`events`: fault pin, UART errors), latest odometry, accepted config, command, e-stop."""
     link = controller.link
-    stats = link.stats
     command = controller.wire_command
     return {
         "mode": controller.mode.value,
         "link": {
-            "connected": link.connected, "url": link.url,
-            "tx_frames": stats.tx_frames, "rx_frames": stats.rx_frames,
-            "crc_errors": stats.crc_errors, "timeouts": stats.timeouts,
-            "resyncs": stats.resyncs, "realigns": stats.realigns, "faults": stats.faults,
-            "reconnects": stats.reconnects, "rtt_ms": stats.rtt_ms,
+            "connected": link.connected, "url": link.url, **asdict(link.stats),
+            "events": [event.as_dict() for event in list(link.events)],
         },
         "odometry": controller.latest_odometry,
         "config": {

@@ -218,7 +218,7 @@ def test_link_down_is_503_and_back_up_sends_zero_first(
     board.unplug()
     wait_for(lambda: not controller.link.connected, what="link down")
     assert client.post("/api/mode", json={"mode": "config"}).status_code == 503
-    assert client.post("/api/velocity", json={"linear": 0.1, "angular": 0}).status_code == 409
+    assert client.post("/api/velocity", json={"linear": 0.1, "angular": 0}).status_code == 503
     assert client.get("/api/state").json()["mode"] == "unknown"
     with board.lock:
         mark = len(board.emulator.received)
