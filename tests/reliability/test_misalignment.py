@@ -1,0 +1,46 @@
+"""Firmware misalignment (protocol.md): one byte lost or added on the way to the board."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+
+from emulator.transport import EmulatorHandle
+from protocol import MessageType
+from tests.reliability.faults import add_stray_byte, lose_one_byte
+from tests.reliability.scenarios import misalignment, to_run, truth_mode
+from tests.web.conftest import running_client, sent, server_settings, wait_for
+
+INJECTIONS: dict[str, tuple[Callable[[EmulatorHandle], Any], int]] = {
+    "lost_byte": (lose_one_byte, 1),  # the board holds 40 bytes: one filler completes it
+    "stray_byte": (add_stray_byte, 40),  # the board is one byte ahead: 40 fillers
+}
+
+
+@pytest.mark.parametrize("how", sorted(INJECTIONS))
+def test_one_byte_off_is_detected_realigned_and_the_link_carries_on(
+    pty_board: EmulatorHandle, how: str
+) -> None:
+    board = pty_board
+    inject, fillers = INJECTIONS[how]
+    with running_client(server_settings(board)) as client:
+        to_run(client)
+        recovery = misalignment(client, board, inject)
+        print(f"\n{how}: recovered in {recovery.seconds * 1000:.0f} ms "
+              f"with {recovery.fillers} fillers")
+        state = client.get("/api/state").json()
+        # It carries on: a command after the recovery is the board's.
+        answer = client.post("/api/velocity", json={"linear": 0.1, "angular": 0.0})
+        assert answer.status_code == 200, answer.text
+        wait_for(lambda: board.emulator.setpoints[0] > 0.0, what="the command to arrive")
+    assert recovery.realigns == 1
+    assert recovery.fillers == fillers and recovery.fillers <= 40
+    assert state["link"]["realigns"] == 1 and state["link"]["board_crc_errors"] >= 2
+    assert state["mode"] == "run" == truth_mode(board)
+    with board.lock:
+        assert board.emulator.pending_bytes == 0
+    # Nothing but zeros and the ramp towards our one command ever reached the board.
+    velocities = sent(board, MessageType.Run_SetVelocity)
+    assert all(v.angular == 0.0 and 0.0 <= v.linear <= 0.1 for v in velocities)
