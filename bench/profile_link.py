@@ -19,6 +19,8 @@ from p3dx_web import link as link_module
 from .link import BAUD, _board, bare_loop_rate, link_poll_rate
 
 PROFILE = Path(__file__).with_name("PROFILE.md")
+WAITS = {"<built-in method time.sleep>", "<method 'acquire' of '_thread.lock' objects>"}
+"""Sleeps and lock waits (link start-up, idle condition waits): not part of an exchange."""
 SYSCALLS = {"select": "<built-in method select.select>", "write": "<built-in method posix.write>",
             "ioctl (in_waiting)": "<built-in method fcntl.ioctl>"}
 
@@ -52,7 +54,8 @@ def section(title: str, bare: float, rate: float, profile: cProfile.Profile) -> 
     table: dict[tuple[str, int, str], tuple[int, int, float, float, Any]] = stats.stats  # type: ignore[attr-defined]
     calls = {name: value for (_, _, name), value in table.items()}
     exchanges = max(1, calls.get("transact", (1,))[0])
-    total = stats.total_tt  # type: ignore[attr-defined]
+    waits = sum(value[2] for name, value in calls.items() if name in WAITS)
+    total = stats.total_tt - waits  # type: ignore[attr-defined]
     lines = [f"## {title}", "",
              f"bare loop {bare:.0f}/s, RobotLink {rate:.0f}/s (ratio {rate / bare:.2f}); "
              f"link thread per exchange (cProfile inflates Python time):", ""]
