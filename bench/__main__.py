@@ -7,6 +7,7 @@ import datetime
 import importlib
 import os
 import platform
+import re
 import sys
 import time
 from pathlib import Path
@@ -15,6 +16,7 @@ from .common import Row
 
 BENCHMARKS = ["codec", "link", "latency", "fanout", "footprint", "emulator"]
 RESULTS = Path(__file__).with_name("RESULTS.md")
+TARGET = re.compile(r"target ≥ ([0-9.]+)")
 
 
 def describe_machine() -> str:
@@ -55,7 +57,24 @@ def render(sections: dict[str, list[Row]], command: str, seconds: float,
         lines += [f"## {name}", "", "| what | value | unit | note |", "|---|---:|---|---|"]
         lines += [f"| {r.name} | {r.value:.4g} | {r.unit} | {r.note} |" for r in rows]
         lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines + targets(sections))
+
+
+def targets(sections: dict[str, list[Row]]) -> list[str]:
+    """A "Targets" section: every row whose note reads "target ≥ X", met or missed."""
+    found = []
+    for name, rows in sections.items():
+        for row in rows:
+            match = TARGET.search(row.note)
+            if match:
+                goal = match.group(1)
+                met = "met" if row.value >= float(goal) else "**missed**"
+                found.append(f"| {name}: {row.name} | {row.value:.3f} | ≥ {goal} | {met} |")
+    if not found:
+        return []
+    return ["## Targets", "", "What limits a missed one: `bench/PROFILE.md` "
+            "(`python -m bench.profile_link`).", "", "| figure | value | target | |",
+            "|---|---:|---:|---|", *found, ""]
 
 
 def main(argv: list[str] | None = None) -> int:
