@@ -258,6 +258,11 @@ class RobotController:
         self._odometry_queues.add(queue)
         return queue
 
+    @property
+    def odometry_subscribers(self) -> int:
+        """How many odometry streams are being fed."""
+        return len(self._odometry_queues)
+
     def unsubscribe_odometry(self, queue: asyncio.Queue[str]) -> None:
         """Stop feeding queue."""
         self._odometry_queues.discard(queue)

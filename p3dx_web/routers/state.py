@@ -55,6 +55,7 @@ async def state(controller: Controller) -> dict[str, Any]:
                     "source": command.source},
         "emergency": controller.emergency_state(),
         "driver": controller.driver,
+        "odometry_clients": controller.odometry_subscribers,
     }
 
 
