@@ -131,6 +131,8 @@ class RobotScene:
         self._lock = threading.Lock()
         self._trail_visible = True
         self._truth_visible = True
+        # No share button: it would publish the scene through viser's outside relay.
+        server.gui.configure_theme(control_width="small", show_share_button=False)
         scene = server.scene
         scene.set_up_direction("+z")
         server.initial_camera.position = (-2.5, -2.5, 2.0)
