@@ -7,9 +7,9 @@ positive, geometry must be positive (the firmware would answer 17/18/19/20 other
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 from protocol import ConfigLed, ConfigPid, ConfigRobot, PidConstants
 
@@ -18,13 +18,23 @@ U32_MAX = 2**32 - 1
 
 F32 = Annotated[float, Field(ge=-F32_MAX, le=F32_MAX, allow_inf_nan=False)]
 PositiveF32 = Annotated[float, Field(gt=0.0, le=F32_MAX, allow_inf_nan=False)]
-PositiveU32 = Annotated[int, Field(gt=0, le=U32_MAX, strict=True)]
+
+
+def _integral_float_as_int(value: Any) -> Any:
+    """19150.0 is the JSON integer 19150 (JSON Schema agrees); 1.5, "2" and true stay refused."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+PositiveU32 = Annotated[int, Field(gt=0, le=U32_MAX, strict=True),
+                        BeforeValidator(_integral_float_as_int)]
 
 
 class Strict(BaseModel):
-    """Base of request bodies: unknown fields are an error, NaN/inf never accepted."""
+    """Base of request bodies: unknown fields, NaN/inf, "1" for 1 and 1 for true are errors."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
 class ResultBody(BaseModel):

@@ -59,7 +59,7 @@ async def state(controller: Controller) -> dict[str, Any]:
     }
 
 
-@router.get("/odometry")
+@router.get("/odometry", responses={503: {"description": "no odometry yet"}})
 async def odometry(controller: Controller) -> dict[str, Any]:
     """The latest odometry (503 before the first status answer)."""
     if controller.latest_odometry is None:
