@@ -9,7 +9,6 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -37,22 +36,11 @@ def wait_for(predicate: Callable[[], Any], timeout: float = 10.0, what: str = "c
 @contextmanager
 def live_server(settings: Any) -> Iterator[tuple[str, Any]]:
     """The real app under uvicorn on 127.0.0.1 (free port) in a thread; yields (url, app)."""
-    import uvicorn
+    from p3dx_web.serving import serve_in_thread
 
-    from p3dx_web.app import create_app
-
-    app = create_app(settings)
-    config = uvicorn.Config(app, host="127.0.0.1", port=0, log_level="warning")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, name="bench-uvicorn", daemon=True)
-    thread.start()
-    try:
-        wait_for(lambda: server.started, timeout=30.0, what="uvicorn to start")
-        port = server.servers[0].sockets[0].getsockname()[1]
-        yield f"http://127.0.0.1:{port}", app
-    finally:
-        server.should_exit = True
-        thread.join(timeout=10.0)
+    with serve_in_thread(settings, thread_name="bench-uvicorn", host="127.0.0.1",
+                         port=0) as served:
+        yield served
 
 
 def enter_run(base: str, attempts: int = 5) -> None:

@@ -14,11 +14,8 @@ from pydantic import ValidationError
 from .access import generate_token, is_loopback_host
 from .app import create_app
 from .profile import ProfileError, load_requests
+from .serving import bound_port, uvicorn_config
 from .settings import Settings
-
-
-WS_MAX_MESSAGE = 64 * 1024
-"""bytes: the largest WebSocket message uvicorn accepts (teleop messages are ~40 bytes)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -69,15 +66,12 @@ async def serve(settings: Settings) -> bool:
     """Run uvicorn until Ctrl-C/SIGTERM (the lifespan then zeroes the robot and stops all).
 
     Return False if it never started (port taken, lifespan failed)."""
-    config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
-                            log_level="warning", lifespan="on", ws_max_size=WS_MAX_MESSAGE)
-    server = uvicorn.Server(config)
+    server = uvicorn.Server(uvicorn_config(create_app(settings), settings))
     task = asyncio.create_task(server.serve())
     while not server.started and not task.done():
         await asyncio.sleep(0.02)
     if server.started:
-        port = server.servers[0].sockets[0].getsockname()[1]
-        print(ready_line(settings, port), flush=True)
+        print(ready_line(settings, bound_port(server)), flush=True)
     await task
     return bool(server.started)
 

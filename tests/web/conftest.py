@@ -9,13 +9,13 @@ from contextlib import contextmanager
 from typing import Any
 
 import pytest
-import uvicorn
 from fastapi.testclient import TestClient
 
 from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.app import create_app
 from p3dx_web.robot import RobotController
+from p3dx_web.serving import serve_in_thread
 from p3dx_web.settings import Settings
 from protocol import MessageType
 
@@ -89,18 +89,9 @@ def controller_of(client: TestClient) -> RobotController:
 @contextmanager
 def live_server(settings: Settings, **uvicorn_options: Any) -> Iterator[str]:
     """A real uvicorn on 127.0.0.1, a free port, in a thread; yields its base URL."""
-    config = uvicorn.Config(create_app(settings), host="127.0.0.1", port=0, log_level="warning",
-                            **uvicorn_options)
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, name="test-uvicorn", daemon=True)
-    thread.start()
-    try:
-        wait_for(lambda: server.started, timeout=15.0, what="uvicorn to start")
-        port = server.servers[0].sockets[0].getsockname()[1]
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=10.0)
+    options = {"host": "127.0.0.1", "port": 0, **uvicorn_options}
+    with serve_in_thread(settings, thread_name="test-uvicorn", **options) as (url, _app):
+        yield url
 
 
 OWNED_THREADS = frozenset({"p3dx-link", "p3dx-emulator", "test-uvicorn"})
