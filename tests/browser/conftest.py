@@ -68,23 +68,25 @@ INIT_SCRIPT = """
 """
 
 
-@pytest.fixture(scope="session")
+# Module scope, not session: the demo server, Playwright's event loop and Chromium end with
+# the browser modules instead of loading the machine (and the main thread) for the rest.
+@pytest.fixture(scope="module")
 def server() -> Iterator[Server]:
-    """The demo server shared by the dashboard tests."""
+    """The demo server shared by one module's dashboard tests."""
     with demo_server() as running:
         yield running
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def playwright_instance() -> Iterator[Playwright]:
     """The Playwright driver."""
     with sync_playwright() as instance:
         yield instance
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser(playwright_instance: Playwright) -> Iterator[Browser]:
-    """One headless Debian Chromium for the whole session; missing Chromium is a failure."""
+    """One headless Debian Chromium per module; a missing Chromium is a failure."""
     if not CHROMIUM.exists():
         pytest.fail(
             f"Chromium not found at {CHROMIUM}: install it (apt-get install -y chromium, "

@@ -37,12 +37,18 @@ class ScriptedLine(LoopSerial):  # type: ignore[misc]
         return len(data)
 
 
-def transact(replies: list[bytes]) -> tuple[Response | None, list[Response], LinkStats]:
-    """One GetStatus through a FramedPort on the scripted line: answer, events, counters."""
+def transact(
+    replies: list[bytes], timeout: float = 0.004
+) -> tuple[Response | None, list[Response], LinkStats]:
+    """One GetStatus through a FramedPort on the scripted line: answer, events, counters.
+
+    The short default keeps byte-soup examples (often answerless) quick; a test that expects
+    an answer passes a long timeout, since a loaded machine can take more than 4 ms to read
+    a few hundred bytes off loop:// one at a time."""
     events: list[Response] = []
     stats = LinkStats()
     line = ScriptedLine(replies)
-    wire = FramedPort(line, crc=True, timeout=0.004, stats=stats, on_event=events.append)
+    wire = FramedPort(line, crc=True, timeout=timeout, stats=stats, on_event=events.append)
     try:
         return wire.transact(RunGetStatus()), events, stats
     finally:
@@ -78,6 +84,6 @@ def test_unsolicited_frames_ahead_of_the_answer_are_events_and_the_answer_is_fou
     if real.result == Result.Error_FaultPinTriggered or 4 <= int(real.result) <= 10:
         real = Response(result=Result.Ok)  # the answer under test is an ordinary one
     reply = garbage + b"".join(encode(m) for m in before) + encode(real)
-    answer, events, _ = transact([reply])
+    answer, events, _ = transact([reply], timeout=2.0)
     assert [encode(e) for e in events] == [encode(m) for m in before]
     assert answer is not None and encode(answer) == encode(real)
