@@ -119,11 +119,17 @@ def _quiet_viser(host: str, port: int) -> Any:
         return viser.ViserServer(host=host, port=port, verbose=False)
 
 
+def _quiet_stop(server: Any) -> None:
+    """Stop viser without its "Server stopped" line on stdout."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
+
+
 async def _start_viser(app: FastAPI, settings: Settings, controller: RobotController,
                        stack: contextlib.AsyncExitStack) -> None:
     """The 3D scene: a viser server on the API's host, a RobotScene following odometry."""
     server = await asyncio.to_thread(_quiet_viser, settings.host, settings.viser_port)
-    stack.callback(server.stop)
+    stack.callback(_quiet_stop, server)
     # A wildcard host stays in the URL: the page puts its own host name in its place, so a
     # LAN browser embeds the scene from the machine it reached, not from its own loopback.
     shown_host = "[::]" if settings.host == "::" else settings.host
