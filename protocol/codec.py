@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import math
 import struct
+import zlib
 from typing import Any
 
-from .crc import crc32_mpeg2
+from .crc import _REVERSE_BYTE, crc32_mpeg2
 from .errors import CrcError, FrameLengthError, UnknownTypeError
 from .float32 import float32_nan_bits, float32_nan_from_bits, float_fields
 from .messages import (
@@ -58,6 +59,11 @@ _EMPTY: dict[MessageType, type] = {
 _ZERO_BODY = bytes(BODY_SIZE)
 _FLOAT_FIELDS = {kind: float_fields(fmt) for kind, fmt in _BODY_FORMATS.items()}
 _RESPONSE_TYPES = (MessageType.Response, MessageType.None_)
+_TYPE_BY_ID: dict[int, MessageType] = {int(kind): kind for kind in MessageType}
+_RESULT_BY_CODE: dict[int, Result] = {int(result): result for result in Result}
+_RESPONSE_BODY = _BODY_FORMATS[MessageType.Response]
+_HEADER_STATE = [zlib.crc32(bytes((_REVERSE_BYTE[type_id], 0, 0, 0, 0))) for type_id in range(256)]
+"""zlib's CRC state after a bit-reversed type byte and a zeroed crc field, by type byte."""
 
 
 def _body_values(message: Message) -> tuple[Any, ...]:
@@ -124,6 +130,15 @@ def frame_crc(frame: bytes) -> int:
     return crc32_mpeg2(frame[:1] + b"\0\0\0\0" + frame[HEADER_SIZE:FRAME_SIZE])
 
 
+def crc_matches(frame: bytes | bytearray) -> bool:
+    """crc_field(frame) == frame_crc(frame) for a 41-byte frame, in one pass through zlib."""
+    # CRC-32/MPEG-2 is zlib's reflected CRC-32 on bit-reversed bytes, bit-reversed; comparing
+    # in the reflected domain reverses the carried field instead of the computed value.
+    mirrored = frame.translate(_REVERSE_BYTE)
+    raw = zlib.crc32(mirrored[HEADER_SIZE:FRAME_SIZE], _HEADER_STATE[frame[0]]) ^ 0xFFFFFFFF
+    return raw == int.from_bytes(mirrored[1:HEADER_SIZE], "big")
+
+
 def encode(message: Message, *, crc: bool = True) -> bytes:
     """Return the 41-byte frame; crc=False writes 0xFFFFFFFF (the firmware skips the check)."""
     body = encode_body(message)
@@ -139,7 +154,7 @@ def crc_field(frame: bytes) -> int:
 
 def crc_ok(frame: bytes) -> bool:
     """True if the frame's crc field matches its contents."""
-    return len(frame) == FRAME_SIZE and crc_field(frame) == frame_crc(frame)
+    return len(frame) == FRAME_SIZE and crc_matches(frame)
 
 
 def decode(frame: bytes | bytearray | memoryview, *, verify_crc: bool = True) -> Message:
@@ -147,16 +162,26 @@ def decode(frame: bytes | bytearray | memoryview, *, verify_crc: bool = True) ->
     if len(frame) != FRAME_SIZE:
         raise FrameLengthError(f"a frame is {FRAME_SIZE} bytes, got {len(frame)}")
     frame = bytes(frame)
-    if verify_crc:
-        received, computed = crc_field(frame), frame_crc(frame)
-        if received != computed:
-            raise CrcError(received, computed)
-    type_id = frame[0]
-    try:
-        kind = MessageType(type_id)
-    except ValueError:
-        raise UnknownTypeError(type_id) from None
+    if verify_crc and not crc_matches(frame):
+        raise CrcError(crc_field(frame), frame_crc(frame))
+    kind = _TYPE_BY_ID.get(frame[0])
+    if kind is None:
+        raise UnknownTypeError(frame[0])
+    if kind in _RESPONSE_TYPES:
+        return _decode_response(kind, frame)
     return decode_body(kind, frame[HEADER_SIZE:])
+
+
+def _decode_response(kind: MessageType, frame: bytes) -> Response:
+    """The Response (or None_) a whole frame carries; the hot path of the host."""
+    values = _RESPONSE_BODY.unpack_from(frame, HEADER_SIZE)
+    floats = values[2] + values[3] + values[4] + values[5] + values[6] + values[7]
+    if floats != floats:  # a NaN (or inf − inf): keep NaN payloads bit for bit
+        values = _unpack_body(kind, frame[HEADER_SIZE:])
+    code = values[9]
+    ticks_left, ticks_right, px, py, ox, oy, v_lin, v_ang, delta = values[:9]
+    return Response(ticks_left, ticks_right, px, py, ox, oy, v_lin, v_ang, delta,
+                    _RESULT_BY_CODE.get(code, code), kind)
 
 
 def _unpack_body(kind: MessageType, body: bytes) -> tuple[Any, ...]:
@@ -185,11 +210,8 @@ def decode_body(kind: MessageType, body: bytes) -> Message:
         return ConfigLed(*values)
     if kind is MessageType.Run_SetVelocity:
         return RunSetVelocity(*values)
-    result: Result | int
-    try:
-        result = Result(values[9])
-    except ValueError:
-        result = values[9]
+    code = values[9]
+    result: Result | int = _RESULT_BY_CODE.get(code, code)
     ticks_left, ticks_right, px, py, ox, oy, v_lin, v_ang, delta = values[:9]
     return Response(ticks_left, ticks_right, px, py, ox, oy, v_lin, v_ang, delta, result, kind)
 

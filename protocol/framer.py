@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from .codec import FRAME_SIZE, crc_field, decode, frame_crc
+from .codec import FRAME_SIZE, crc_matches, decode
 from .messages import Message, MessageType
 
 RESPONSE_TYPES = frozenset({MessageType.None_, MessageType.Response})
@@ -57,20 +57,23 @@ class FrameReader:
         """Bytes held that do not make a whole frame yet."""
         return len(self._buffer) - self._kept
 
-    def _verifies(self, frame: bytes) -> bool:
+    def _verifies(self, frame: bytes | bytearray) -> bool:
         """True if frame has an accepted type and a CRC that matches."""
-        return frame[0] in self._accept and crc_field(frame) == frame_crc(frame)
+        return frame[0] in self._accept and crc_matches(frame)
 
     def _shared_start(self, pos: int, lookback: int) -> int | None:
         """Start of a verifying window beginning 1..lookback bytes before pos, nearest first."""
         for shared in range(1, lookback + 1):
-            if self._verifies(bytes(self._buffer[pos - shared : pos - shared + FRAME_SIZE])):
+            if self._verifies(self._buffer[pos - shared : pos - shared + FRAME_SIZE]):
                 return pos - shared
         return None
 
     def feed(self, data: bytes) -> list[Message]:
         """Add data; return every message that it completed, oldest first."""
         buffer = self._buffer
+        if (len(data) == FRAME_SIZE and len(buffer) == self._kept and isinstance(data, bytes)
+                and self._verifies(data)):
+            return [self._take_aligned(data)]
         buffer += data
         out: list[Message] = []
         pos = self._kept
@@ -78,7 +81,7 @@ class FrameReader:
         end = len(buffer) - FRAME_SIZE
         while pos <= end:
             start: int | None = pos
-            if not self._verifies(bytes(buffer[pos : pos + FRAME_SIZE])):
+            if not self._verifies(buffer[pos : pos + FRAME_SIZE]):
                 start = self._shared_start(pos, lookback) if self._after_good else None
                 if not self._hunting:
                     self._hunting = True
@@ -101,6 +104,18 @@ class FrameReader:
         del buffer[: pos - keep]
         self._kept = keep
         return out
+
+    def _take_aligned(self, frame: bytes) -> Message:
+        """The one good frame fed into a reader holding no pending byte (what feed would do)."""
+        message = decode(frame, verify_crc=False)
+        if self._hunting:
+            self._hunting = False
+            self.resyncs += 1
+        self.frames += 1
+        self._after_good = True
+        self._buffer[:] = frame[FRAME_SIZE - MAX_SHARED_BYTES :]
+        self._kept = MAX_SHARED_BYTES
+        return message
 
     def clear(self) -> int:
         """Discard buffered bytes (after a timeout, say); return how many were pending."""
