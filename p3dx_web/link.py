@@ -332,9 +332,10 @@ class RobotLink:
             self.probe_led = request
         for result_listener in self._result_listeners:
             result_listener(request, answer)
-        if request.type in STATUS_TYPES and answer.result == Result.Ok:
+        listeners = self._odometry_listeners
+        if listeners and request.type in STATUS_TYPES and answer.result == Result.Ok:
             stamp = time.time()
-            for listener in self._odometry_listeners:
+            for listener in listeners:
                 listener(answer, stamp)
         return answer
 

@@ -25,7 +25,16 @@ from dataclasses import dataclass
 
 import serial
 
-from protocol import FRAME_SIZE, FrameReader, MessageType, Request, Response, Result, encode
+from protocol import (
+    FRAME_SIZE,
+    FrameReader,
+    MessageType,
+    Request,
+    Response,
+    Result,
+    RunGetStatus,
+    encode,
+)
 
 FILLER = b"\x00"
 MAX_FILLERS = 41
@@ -115,6 +124,8 @@ class FramedPort:
         self.recovered = False
         """Set when an answer ended a stall; the owner clears it after re-learning the mode."""
         self._reader = FrameReader()
+        self._status_frame = encode(RunGetStatus(), crc=crc)
+        """The poll's frame, encoded once: Run_GetStatus has no fields."""
         self._crc_streak = 0
         self._timeout_streak = 0
         self._reader_crc_base = stats.crc_errors
@@ -138,12 +149,14 @@ class FramedPort:
         port = self.port
         if port.in_waiting:
             self._absorb(port.read(port.in_waiting))
-        port.write(encode(request, crc=self._crc))
-        self.stats.tx_frames += 1
+        port.write(self._status_frame if request.__class__ is RunGetStatus
+                   else encode(request, crc=self._crc))
+        stats = self.stats
+        stats.tx_frames += 1
         sent = time.monotonic()
         answer = self._await_answer(sent + self._timeout)
         if answer is None:
-            self.stats.timeouts += 1
+            stats.timeouts += 1
             self._timeout_streak += 1
             if self._timeout_streak >= STALL_TIMEOUTS and not self.stats.stalled:
                 self.stats.stalled = True
@@ -157,10 +170,10 @@ class FramedPort:
             self.recovered = True
             return None
         rtt = (time.monotonic() - sent) * 1000.0
-        previous = self.stats.rtt_ms
-        self.stats.rtt_ms = rtt if previous is None else (
+        previous = stats.rtt_ms
+        stats.rtt_ms = rtt if previous is None else (
             (1 - RTT_SMOOTHING) * previous + RTT_SMOOTHING * rtt)
-        if int(answer.result) == Result.Error_UART_Crc:
+        if answer.result == Result.Error_UART_Crc:
             self.stats.board_crc_errors += 1
             self._crc_streak += 1
             if self._crc_streak >= 2:
@@ -172,8 +185,9 @@ class FramedPort:
 
     def _await_answer(self, deadline: float) -> Response | None:
         """The first answer to arrive before deadline (bytes read frame by frame, none lost)."""
+        read, reader = self.port.read, self._reader
         while True:
-            data = self.port.read(max(1, FRAME_SIZE - self._reader.pending))
+            data = read(max(1, FRAME_SIZE - reader.pending))
             answers = self._absorb(data)
             if answers:
                 # read() stops at one frame's worth of bytes, so this is at most one answer
@@ -187,20 +201,21 @@ class FramedPort:
         if not data:
             return []
         answers: list[Response] = []
-        for message in self._reader.feed(data):
+        stats, reader = self.stats, self._reader
+        for message in reader.feed(data):
             assert isinstance(message, Response)
-            self.stats.rx_frames += 1
+            stats.rx_frames += 1
             if message.type is MessageType.None_:
-                self.stats.uart_errors += 1
+                stats.uart_errors += 1
             elif message.result == Result.Error_FaultPinTriggered:
-                self.stats.faults += 1
+                stats.faults += 1
             else:
                 answers.append(message)
                 continue
             if self.on_event is not None:
                 self.on_event(message)
-        self.stats.crc_errors = self._reader_crc_base + self._reader.crc_errors
-        self.stats.resyncs = self._reader_resync_base + self._reader.resyncs
+        stats.crc_errors = self._reader_crc_base + reader.crc_errors
+        stats.resyncs = self._reader_resync_base + reader.resyncs
         return answers
 
     def _drain(self) -> None:
