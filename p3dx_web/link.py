@@ -93,6 +93,9 @@ class RobotLink:
         self._paused = False
         self._stopping = False
         self.velocity_provider: VelocityProvider | None = None
+        self.velocity_unconfirmed: Callable[[], None] | None = None
+        """Called when a SetVelocity drew no Ok (lost, UART error, refused): a zero that was
+        meant to stop the robot must go out again, not count as sent."""
         self._odometry_listeners: list[OdometryListener] = []
         self._result_listeners: list[ResultListener] = []
         self._state_listeners: list[Callable[[], None]] = []
@@ -133,6 +136,13 @@ class RobotLink:
             self._cond.notify_all()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
+
+    def drop_velocity(self) -> None:
+        """Forget an unsent velocity (e-stop, mode change): it must never go out late."""
+        with self._cond:
+            job, self._velocity = self._velocity, None
+        if job is not None:
+            _fail(job, LinkClosed("dropped: e-stop latched or mode changed"))
 
     def pause(self, paused: bool = True) -> None:
         """Hold (or resume) all traffic: nothing is sent while paused, not even polls."""
@@ -265,6 +275,9 @@ class RobotLink:
                         return self._requests.popleft()
                     if self._velocity is not None:
                         job, self._velocity = self._velocity, None
+                        if self.estop_latched or self.tracker.mode is not RobotMode.RUN:
+                            _fail(job, LinkClosed("dropped: e-stop latched or not in Run"))
+                            continue
                         return job
                     now = time.monotonic()
                     if now >= self._next_poll:
@@ -326,6 +339,9 @@ class RobotLink:
         """One request → one answer through the port (None after a timeout)."""
         assert self._wire is not None
         answer = self._wire.transact(request)
+        unconfirmed = answer is None or answer.result != Result.Ok
+        if unconfirmed and isinstance(request, RunSetVelocity) and self.velocity_unconfirmed:
+            self.velocity_unconfirmed()
         if answer is None:
             return None
         if isinstance(request, ConfigLed) and answer.result == Result.Ok:

@@ -85,7 +85,11 @@ class ModeTracker:
             return Followup.NONE  # a UART/CRC error: the firmware did nothing
         if kind in STATUS_TYPES:
             if ok:
-                self.mode = RobotMode.RUN
+                was_run, self.mode = self.mode is RobotMode.RUN, RobotMode.RUN
+                # A status Ok we did not expect (the button's long press left Emergency with
+                # the motors restarted at the old setpoint): zero it at once.
+                if not was_run and kind is MessageType.Run_GetStatus:
+                    return Followup.ZERO_VELOCITY
                 return Followup.NONE
             if self.mode in (RobotMode.RUN, RobotMode.UNKNOWN):
                 return self._probe()

@@ -88,6 +88,8 @@ class RobotController:
         self.wire_command = WireCommand()
         self.latest_odometry: dict[str, Any] | None = None
         self.latch_source: str | None = None
+        self._latches = 0
+        """Counts latches, so a release racing a newer latch does not undo it."""
         self.driver: str | None = None
         self._seq = 0
         self._odometry_queues: set[asyncio.Queue[str]] = set()
@@ -95,6 +97,7 @@ class RobotController:
         self._pose_listeners: list[Callable[[float, float, float], None]] = []
         self._event_listeners: list[Callable[[dict[str, Any]], None]] = []
         link.velocity_provider = self._provide_velocity
+        link.velocity_unconfirmed = self._zero_again
         link.add_result_listener(self._on_result)
         link.add_odometry_listener(self._on_status)
         link.add_state_listener(self._on_link_state)
@@ -149,12 +152,12 @@ class RobotController:
 
     def release(self, source: str) -> None:
         """Drop source's command at once (client gone); zero goes out if nothing else drives."""
-        now = time.monotonic()
         with self._lock:
             self.arbiter.release(source)
-            twist = self.arbiter.step(now)
-        if self.link.connected and self.mode is RobotMode.RUN:
-            self._push(twist).add_done_callback(_consume)
+            if not (self.link.connected and self.mode is RobotMode.RUN):
+                return  # stepping now would spend the pending zero where nothing is sent
+            twist = self.arbiter.step(time.monotonic())
+        self._push(twist).add_done_callback(_consume)
 
     def _push(self, twist: Twist | None) -> asyncio.Future[Response]:
         if twist is None:
@@ -162,6 +165,10 @@ class RobotController:
             done.set_result(Response(result=Result.Ok))
             return done
         return asyncio.wrap_future(self.link.set_velocity(twist))
+
+    def _zero_again(self) -> None:
+        with self._lock:
+            self.arbiter.mark_zero_pending()
 
     def _provide_velocity(self, now: float) -> Twist | None:
         with self._lock:
@@ -174,14 +181,19 @@ class RobotController:
         if active:
             with self._lock:
                 self.arbiter.latch()
+                self._latches += 1
             self.link.estop_latched = True
+            self.link.drop_velocity()
             self.latch_source = source
             self._loop.call_soon(self.state_changed)
             return await self.request(EmergencyBegin(), urgent=True)
         if not self.link.connected:
             raise LinkClosed("the serial link is down; the e-stop stays latched")
+        latches = self._latches
         answer = await self.request(EmergencyEnd(), urgent=True)
         with self._lock:
+            if self._latches != latches:  # someone latched again meanwhile: that one stands
+                return answer
             self.arbiter.unlatch()
         self.link.estop_latched = False
         self.latch_source = None
@@ -218,6 +230,7 @@ class RobotController:
             with self._lock:
                 self.arbiter.clear()  # nothing resumes by itself after this
                 self.arbiter.mark_zero_pending()
+            self.link.drop_velocity()
         self._loop.call_soon_threadsafe(self.state_changed)
 
     def _on_link_event(self, event: LinkEvent) -> None:
