@@ -94,7 +94,8 @@ def test_a_zero_the_board_did_not_take_is_sent_again() -> None:
             zeros = [f for f in later if isinstance(f.message, RunSetVelocity)
                      and (f.message.linear, f.message.angular) == (0.0, 0.0)]
             assert zeros and mode is Mode.RUN  # the server zeroed it, not a watchdog
-            assert controller_of(client).wire_command.linear == 0.0
+            wait_for(lambda: controller_of(client).wire_command.linear == 0.0,
+                     what="the server to see its zero answered")
     finally:
         board.close()
 
@@ -119,7 +120,7 @@ def test_a_release_racing_a_newer_latch_leaves_the_latch(
     try:
         release = threading.Thread(target=post, args=("release", False))
         release.start()
-        time.sleep(0.2)
+        time.sleep(0.5)  # its Emergency_End is queued before the new latch's Emergency_Begin
         latch = threading.Thread(target=post, args=("latch", True))
         latch.start()
         time.sleep(0.2)
