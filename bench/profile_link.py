@@ -9,6 +9,7 @@ from __future__ import annotations
 import cProfile
 import io
 import pstats
+import site
 import sys
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from p3dx_web import link as link_module
 from .link import BAUD, _board, bare_loop_rate, link_poll_rate
 
 PROFILE = Path(__file__).with_name("PROFILE.md")
+REPO_ROOT = Path(__file__).resolve().parent.parent
 WAITS = {"<built-in method time.sleep>", "<method 'acquire' of '_thread.lock' objects>"}
 """Sleeps and lock waits (link start-up, idle condition waits): not part of an exchange."""
 SYSCALLS = {"select": "<built-in method select.select>", "write": "<built-in method posix.write>",
@@ -67,9 +69,16 @@ def section(title: str, bare: float, rate: float, profile: cProfile.Profile) -> 
     lines += [f"- Python (framer, codec, pyserial, queueing): "
               f"{(total - spent) / exchanges * 1e6:.0f} µs", "", "```"]
     stats.sort_stats("tottime").print_stats(12)
-    lines += [line for line in out.getvalue().splitlines()
+    lines += [_relative(line) for line in out.getvalue().splitlines()
               if line.strip() and not line.startswith(("   Ordered", "   List"))]
     return [*lines, "```", ""]
+
+
+def _relative(line: str) -> str:
+    """A profile line with this machine's paths cut to package-relative ones."""
+    for prefix in sorted({*site.getsitepackages(), str(REPO_ROOT)}, key=len, reverse=True):
+        line = line.replace(prefix.rstrip("/") + "/", "")
+    return line
 
 
 def main() -> int:
