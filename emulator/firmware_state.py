@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 
-from protocol import ConfigLed, ConfigRobot, PidConstants
+from protocol import DEFAULT_GAINS, DEFAULT_LED, DEFAULT_ROBOT, ConfigLed, ConfigRobot
 
 
 class Mode(IntEnum):
@@ -17,9 +16,7 @@ class Mode(IntEnum):
     EMERGENCY = 3
 
 
-DEFAULT_GAINS = PidConstants(0.1, 0.1, 0.1)
-DEFAULT_ROBOT = ConfigRobot(0.3, 0.2 * math.pi, 0.2 * math.pi, 19150, 19150)
-DEFAULT_LED = ConfigLed(11.5, 12.5, 0.05, 200)
+__all__ = ["DEFAULT_GAINS", "FirmwareState", "Mode", "StatusAccumulator"]
 
 
 @dataclass

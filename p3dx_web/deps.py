@@ -12,6 +12,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from protocol import Response, Result
+from protocol import result_name as protocol_result_name
 
 from .link import LinkClosed, LinkTimeout
 from .robot import CommandRefused, RobotController
@@ -28,8 +29,7 @@ class FirmwareRefused(Exception):
 
 def result_name(answer: Response) -> str:
     """The firmware's name of the answer's result code."""
-    code = int(answer.result)
-    return Result(code).name if code in Result._value2member_map_ else f"Unknown_{code}"
+    return protocol_result_name(int(answer.result))
 
 
 def result_body(answer: Response) -> dict[str, str | int]:

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import serial
 
 from protocol import (
+    DEFAULT_LED,
     ConfigLed,
     EmergencyBegin,
     Request,
@@ -42,7 +43,6 @@ from .wire import FramedPort, LinkClosed, LinkError, LinkEvent, LinkStats, LinkT
 
 __all__ = ["LinkClosed", "LinkError", "LinkEvent", "LinkStats", "LinkTimeout", "RobotLink"]
 
-FIRMWARE_DEFAULT_LED = ConfigLed(11.5, 12.5, 0.05, 200)
 RECENT_EVENTS = 20
 
 
@@ -83,7 +83,7 @@ class RobotLink:
         self.ready = False
         """True once the link-up sequence (e-stop, zero probe, profile) has run."""
         self.estop_latched = False
-        self.probe_led = FIRMWARE_DEFAULT_LED
+        self.probe_led = DEFAULT_LED
         self._wire: FramedPort | None = None
         self._cond = threading.Condition()
         self._urgent: deque[_Job] = deque()

@@ -12,7 +12,6 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -20,12 +19,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from protocol import (
+    DEFAULT_LED,
+    DEFAULT_PID,
+    DEFAULT_ROBOT,
     ConfigLed,
     ConfigPid,
     ConfigRobot,
     EmergencyBegin,
     EmergencyEnd,
-    PidConstants,
     Request,
     Response,
     Result,
@@ -39,9 +40,6 @@ from .link import LinkClosed, LinkEvent, RobotLink
 from .mode import RobotMode
 from .settings import Settings
 
-FIRMWARE_DEFAULT_ROBOT = ConfigRobot(0.3, 0.2 * math.pi, 0.2 * math.pi, 19150, 19150)
-FIRMWARE_DEFAULT_PID = ConfigPid(*(PidConstants(0.1, 0.1, 0.1),) * 3)
-FIRMWARE_DEFAULT_LED = ConfigLed(11.5, 12.5, 0.05, 200)
 ODOMETRY_QUEUE_SIZE = 16
 log = logging.getLogger(__name__)
 
@@ -54,9 +52,9 @@ class CommandRefused(Exception):
 class AcceptedConfig:
     """What the firmware last accepted (it cannot be read back); power-up defaults at first."""
 
-    robot: ConfigRobot = FIRMWARE_DEFAULT_ROBOT
-    pid: ConfigPid = FIRMWARE_DEFAULT_PID
-    led: ConfigLed = FIRMWARE_DEFAULT_LED
+    robot: ConfigRobot = DEFAULT_ROBOT
+    pid: ConfigPid = DEFAULT_PID
+    led: ConfigLed = DEFAULT_LED
 
 
 @dataclass(frozen=True)

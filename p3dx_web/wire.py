@@ -34,6 +34,7 @@ from protocol import (
     Result,
     RunGetStatus,
     encode,
+    result_name,
 )
 
 FILLER = b"\x00"
@@ -102,7 +103,7 @@ class LinkEvent:
     def of(cls, frame: Response, stamp: float) -> LinkEvent:
         """The event a fault or UART-error frame stands for."""
         code = int(frame.result)
-        name = Result(code).name if code in Result._value2member_map_ else f"Unknown_{code}"
+        name = result_name(code)
         kind = "uart_error" if frame.type is MessageType.None_ else "fault_pin"
         return cls(kind, name, code, stamp)
 

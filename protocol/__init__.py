@@ -15,6 +15,7 @@ from .codec import (
     frame_crc,
 )
 from .crc import crc32_mpeg2
+from .defaults import DEFAULT_GAINS, DEFAULT_LED, DEFAULT_PID, DEFAULT_ROBOT
 from .errors import CrcError, FrameLengthError, ProtocolError, UnknownTypeError
 from .framer import RESPONSE_TYPES, FrameReader
 from .geometry import (
@@ -40,11 +41,16 @@ from .messages import (
     Result,
     RunGetStatus,
     RunSetVelocity,
+    result_name,
 )
 
 __all__ = [
     "BODY_SIZE",
     "CRC_SKIP",
+    "DEFAULT_GAINS",
+    "DEFAULT_LED",
+    "DEFAULT_PID",
+    "DEFAULT_ROBOT",
     "FRAME_SIZE",
     "HEADER_SIZE",
     "RESPONSE_TYPES",
@@ -80,6 +86,7 @@ __all__ = [
     "frame_crc",
     "heading_from_orientation",
     "orientation_from_heading",
+    "result_name",
     "wheel_setpoints",
     "yaw_quaternion",
 ]

@@ -154,6 +154,14 @@ class Response:
     type: MessageType = MessageType.Response
 
 
+def result_name(code: int) -> str:
+    """The firmware's name of a result code (`Unknown_<code>` for one it does not define)."""
+    member = _RESULTS.get(int(code))
+    return member.name if member is not None else f"Unknown_{int(code)}"
+
+
+_RESULTS = {int(member): member for member in Result}
+
 Request = (
     ModeChangeConfig
     | ModeChangeRun
