@@ -49,7 +49,7 @@ def install_access(app: FastAPI, settings: Settings) -> None:
     """The access seam (issue 6): every middleware is added here and nowhere else.
 
     `AccessMiddleware` checks token, Origin and Host on HTTP requests and WebSocket
-    upgrades; `ws.admit()` is the per-handler seam for anything it cannot see.
+    upgrades, before any handler runs.
     """
     policy = AccessPolicy.build(settings.token, settings.private, settings.allow_origin)
     app.add_middleware(AccessMiddleware, policy=policy)

@@ -4,9 +4,7 @@ An odometry client that stops reading loses the oldest messages (its queue is bo
 once one send has been stuck for `SLOW_CLIENT_TIMEOUT` s, is dropped; nobody else waits for it.
 Teleop clients get state messages (mode, e-stop, driver, connected, stalled) and an
 `{"type": "event", "kind": "fault_pin" | "uart_error", ...}` for each unsolicited frame.
-
-`admit()` is the access seam: every handler calls it first; the access layer (issue 6)
-plugs a guard into `app.state.websocket_guard(websocket, control) -> bool`.
+Who may connect is decided before either handler runs, by `access.AccessMiddleware`.
 """
 
 from __future__ import annotations
@@ -31,41 +29,44 @@ SLOW_CLIENT_TIMEOUT = 5.0
 """s a single odometry send may stay blocked (the client stopped reading) before it is dropped."""
 
 
-async def admit(websocket: WebSocket, *, control: bool) -> bool:
-    """Ask the access guard (if any) whether this upgrade may proceed; close it if not."""
-    guard = getattr(websocket.app.state, "websocket_guard", None)
-    return guard is None or bool(await guard(websocket, control))
-
-
 @router.websocket("/ws/odometry")
 async def odometry_stream(websocket: WebSocket) -> None:
     """Push every new odometry message (with the commanded velocity) to this client."""
-    if not await admit(websocket, control=False):
-        return
     controller: RobotController = websocket.app.state.controller
     await websocket.accept()
     queue = controller.subscribe_odometry()
+    sender = asyncio.create_task(_send_odometry(websocket, queue))
+    receiver: asyncio.Task[Any] | None = None
     try:
-        receiver = asyncio.create_task(websocket.receive())  # notices the client leaving
-        while True:
-            getter = asyncio.create_task(queue.get())
-            done, _ = await asyncio.wait({getter, receiver}, return_when=asyncio.FIRST_COMPLETED)
-            if receiver in done:
-                getter.cancel()
-                message = receiver.result()
-                if message["type"] == "websocket.disconnect":
-                    return
-                receiver = asyncio.create_task(websocket.receive())
-                continue
-            await asyncio.wait_for(websocket.send_text(getter.result()), SLOW_CLIENT_TIMEOUT)
-    except TimeoutError:
-        pass  # a client that stopped reading: drop it (uvicorn closes the transport)
+        while True:  # one task per message the client sends (rare), none per odometry message
+            receiver = asyncio.create_task(websocket.receive())
+            done, _ = await asyncio.wait({sender, receiver}, return_when=asyncio.FIRST_COMPLETED)
+            if sender in done or receiver.result()["type"] == "websocket.disconnect":
+                return  # a client that stopped reading, a failed send, or one that left
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
         controller.unsubscribe_odometry(queue)
-        with contextlib.suppress(UnboundLocalError):
-            receiver.cancel()
+        await _cancel(sender, receiver)
+
+
+async def _send_odometry(websocket: WebSocket, queue: asyncio.Queue[str]) -> None:
+    """Send queued messages; TimeoutError once one send stays stuck too long (dropped)."""
+    while True:
+        message = await queue.get()
+        async with asyncio.timeout(SLOW_CLIENT_TIMEOUT):
+            await websocket.send_text(message)
+
+
+async def _cancel(*tasks: asyncio.Task[Any] | None) -> None:
+    """Cancel tasks and wait for them, whatever they ended with."""
+    for task in tasks:
+        if task is not None:
+            task.cancel()
+    for task in tasks:
+        if task is not None:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
 
 
 class TeleopHub:
@@ -156,8 +157,6 @@ def _refuse_constant(name: str) -> float:
 @router.websocket("/ws/teleop")
 async def teleop(websocket: WebSocket) -> None:
     """Drive with `{"linear", "angular"}`; `{"type": "take_over"}`; state pushed back."""
-    if not await admit(websocket, control=True):
-        return
     hub: TeleopHub = websocket.app.state.teleop
     await websocket.accept()
     client = uuid.uuid4().hex[:8]
@@ -176,9 +175,7 @@ async def teleop(websocket: WebSocket) -> None:
         pass
     finally:
         hub.leave(client)
-        sender.cancel()
-        with contextlib.suppress(asyncio.CancelledError, Exception):
-            await sender
+        await _cancel(sender)
 
 
 async def _send_all(websocket: WebSocket, outbox: asyncio.Queue[dict[str, Any]]) -> None:
