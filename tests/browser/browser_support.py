@@ -17,6 +17,8 @@ from typing import Any
 import httpx
 import pytest
 
+from tests.waiting import wait_for
+
 REPO = Path(__file__).resolve().parents[2]
 SERVER_START_TIMEOUT_S = 45.0
 
@@ -29,15 +31,8 @@ def free_port() -> int:
 
 
 def wait_until(predicate: Callable[[], Any], timeout: float = 15.0, what: str = "") -> Any:
-    """Poll predicate until it returns something truthy; fail with `what` after timeout."""
-    deadline = time.monotonic() + timeout
-    last: Any = None
-    while time.monotonic() < deadline:
-        last = predicate()
-        if last:
-            return last
-        time.sleep(0.05)
-    pytest.fail(f"timed out after {timeout} s waiting for {what or predicate} (last: {last!r})")
+    """`tests.waiting.wait_for` with the longer default a browser needs."""
+    return wait_for(predicate, timeout, what or str(predicate), interval=0.05)
 
 
 class Server:

@@ -24,6 +24,7 @@ from protocol import (
     crc_ok,
     encode,
 )
+from tests import waiting
 
 from .conftest import answer
 
@@ -46,10 +47,7 @@ def open_port(url: str) -> serial.Serial:
 
 def wait_for(condition: Callable[[], bool], what: str) -> None:
     """Poll condition() until true, failing after WAIT_S."""
-    deadline = time.monotonic() + WAIT_S
-    while not condition():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.002)
+    waiting.wait_for(condition, WAIT_S, what, interval=0.002)
 
 
 def test_pty_client_can_close_and_reopen_and_state_persists(pty_handle: EmulatorHandle) -> None:

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import threading
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -18,20 +17,11 @@ from p3dx_web.robot import RobotController
 from p3dx_web.serving import serve_in_thread
 from p3dx_web.settings import Settings
 from protocol import MessageType
+from tests.waiting import wait_for
+
+__all__ = ["wait_for"]  # re-exported: the web and reliability tests import it from here
 
 BASE_URL = "http://127.0.0.1:8000"
-
-
-def wait_for(predicate: Callable[[], Any], timeout: float = 5.0, what: str = "condition") -> Any:
-    """Poll predicate until it is truthy; fail the test (not a timing check) after timeout."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.01)
 
 
 def sent(board: EmulatorHandle, kind: MessageType) -> list[Any]:

@@ -19,6 +19,7 @@ from websockets.sync.connection import Connection
 
 from p3dx_web.scene import BODY_SIZE, TRUTH_OPACITY, RobotScene
 from p3dx_web.trail import PoseTrail
+from tests.waiting import wait_for
 
 WAIT = 10.0  # generous upper bound for the viser thread to act on a message; not a threshold
 
@@ -35,11 +36,7 @@ class VirtualClock:
 
 def wait_until(condition: Callable[[], bool], what: str) -> None:
     """Poll until `condition()` holds; fail naming `what` after WAIT seconds."""
-    deadline = time.monotonic() + WAIT
-    while not condition():
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out waiting for {what}")
-        time.sleep(0.01)
+    wait_for(condition, WAIT, what)
 
 
 @pytest.fixture
