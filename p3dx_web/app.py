@@ -101,13 +101,12 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     controller = RobotController(settings, link, asyncio.get_running_loop())
     app.state.controller = controller
     app.state.teleop = TeleopHub(controller)
-    link.start()
-    stack.callback(link.close)
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)
-    # Shutdown runs in reverse: zero the robot and close the port first (idempotent), then
-    # stop viser, then the emulator.
+    # Started last, so it stops first: zero the robot and close the port, then stop viser,
+    # then the emulator.
+    link.start()
     stack.callback(link.close)
 
 
