@@ -1,0 +1,311 @@
+"""`DeadReckoner`: the robot's pose computed on the host from the status answers' wheel ticks.
+
+Sans I/O, like the framer: fed one status answer at a time (its arrival stamp, and whether
+answers were lost before it), it keeps the pose in float64 along the exact arc of each
+interval, velocities from the ticks, and a covariance. It shares nothing with the emulator,
+whose physics is the ground truth it is judged against.
+
+**Repeated partial counts** (firmware.md, "What the code really does", item 5). Let e(t) be
+a wheel's encoder count, T_c = 1 / control_hz the control period and τ_k ∈ [0, T_c) the time
+since the last control tick when answer k is read at s_k. Answer k reports
+
+    R_k = e(s_k) − e(s_{k−1}) + p_{k−1},   p_{k−1} = e(s_{k−1}) − e(s_{k−1} − τ_{k−1}),
+
+the partial count answer k−1 already carried. A poll not locked to the control loop sees τ
+uniform, so E[p_{k−1}] = r(s_{k−1}) · T_c/2 (r: tick rate) and a plain sum over-counts by
+T_c / (2 T) = poll rate ÷ (2 × control rate). The reckoner subtracts p̂ = r̂ · T_c/2, r̂ the
+mean of interval k−1's corrected rate and interval k's rate R_k / (T_k + T_c/2) (which
+solves R_k = r·T_k + r·T_c/2 at a constant rate): first-order exact under steady
+acceleration. After a gap or a link-up only interval k's rate is used. What is left is the
+phase noise, zero-mean, r·T_c/√12 ticks per answer.
+
+**Lost answers.** A status exchange whose answer never arrived still restarted the board's
+counters, so its ticks are gone. The next answer's ticks cover only its own `delta_millis`;
+the missing time is the arrival-stamp interval less that. Its distance comes from the
+board's own pose change across the gap (its translation counts every control tick), less
+what this answer's ticks cover; its rotation from the turn rate either side times the
+missing time (the board's heading misses every turn step under 0.005 rad, so it cannot be
+used). Each gap is counted and inflates the covariance.
+
+**Covariance**: per-wheel distance variance k·|d| (Siegwart's differential-drive model),
+propagated through the arc's Jacobians; z, roll and pitch are exact for a planar robot (0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from protocol import DEFAULT_ROBOT, ConfigRobot, Response
+
+CONTROL_HZ = 96e6 / 65536
+"""The firmware's real control rate: TIM6, prescaler 0, period 65535, 96 MHz (firmware.md)."""
+MAX_BRIDGE_SPEED = 2.0
+"""m/s: a gap's distance from the board's pose beyond this is not believed (board reset)."""
+GAP_HEADING_FLOOR = 1e-8
+"""rad²: the least a gap adds to the heading variance."""
+FIRST_ANSWER_TWIST_VARIANCE = 1.0
+"""Twist variance when the board's own velocity stands in (first answer after link-up)."""
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Wheel geometry as the firmware is told it: baseline, circumferences, ticks per turn."""
+
+    baseline: float
+    circumference_left: float
+    circumference_right: float
+    ticks_per_revolution_left: int
+    ticks_per_revolution_right: int
+
+    def __post_init__(self) -> None:
+        """Refuse geometry that cannot turn ticks into metres."""
+        values = (self.baseline, self.circumference_left, self.circumference_right,
+                  self.ticks_per_revolution_left, self.ticks_per_revolution_right)
+        if not all(math.isfinite(v) and v > 0 for v in values):
+            raise ValueError(f"geometry must be finite and positive, got {values}")
+
+    @classmethod
+    def of(cls, config: ConfigRobot) -> Geometry:
+        """The geometry of an accepted Config_Robot."""
+        return cls(config.baseline, config.wheel_circumference_left,
+                   config.wheel_circumference_right, config.ticks_per_revolution_left,
+                   config.ticks_per_revolution_right)
+
+
+DEFAULT_GEOMETRY = Geometry.of(DEFAULT_ROBOT)
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """Noise coefficients (a profile's `[odometry]` table may set them)."""
+
+    k_left: float = 1e-4
+    """m² of variance per metre the left wheel rolls (σ 1 cm after 1 m)."""
+    k_right: float = 1e-4
+    gap_rate_sigma: float = 0.1
+    """rad/s: σ of the turn rate assumed over a gap's missing time."""
+    gap_distance_sigma: float = 0.002
+    """m: σ added to a gap's distance (board float32 pose, stamp jitter)."""
+
+    def __post_init__(self) -> None:
+        """Variances cannot be negative."""
+        values = (self.k_left, self.k_right, self.gap_rate_sigma, self.gap_distance_sigma)
+        if not all(math.isfinite(v) and v >= 0 for v in values):
+            raise ValueError(f"error model coefficients must be finite and >= 0, got {values}")
+
+
+def wrap_angle(angle: float) -> float:
+    """angle wrapped to (−π, π]."""
+    wrapped = math.remainder(angle, math.tau)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+def _sinc(u: float) -> tuple[float, float]:
+    """sin(u)/u and its derivative, by series near 0 (exact to float64 there)."""
+    if abs(u) < 1e-3:
+        u2 = u * u
+        return 1.0 - u2 / 6.0 + u2 * u2 / 120.0, u * (-1.0 / 3.0 + u2 / 30.0)
+    s, c = math.sin(u), math.cos(u)
+    return s / u, (u * c - s) / (u * u)
+
+
+class DeadReckoner:
+    """Host odometry from status answers; `feed` one at a time, read the attributes after."""
+
+    def __init__(self, geometry: Geometry = DEFAULT_GEOMETRY, *,
+                 control_hz: float = CONTROL_HZ, errors: ErrorModel | None = None) -> None:
+        if not (math.isfinite(control_hz) and control_hz > 0):
+            raise ValueError(f"control_hz must be positive, got {control_hz!r}")
+        self._half_period = 0.5 / control_hz
+        self.errors = errors or ErrorModel()
+        self._pending: Geometry | None = None
+        self._use(geometry)
+        self.answers = 0
+        self._prev: tuple[float, float, float, float] | None = None
+        """Previous answer: arrival stamp, board x, y, θ."""
+        self._prev_rates: tuple[float, float] | None = None
+        """Corrected tick rates (left, right) of the previous interval, if contiguous."""
+        self.linear = self.angular = 0.0
+        self.twist_variance = (0.0, 0.0, 0.0)
+        """Var(v), Var(ω), Cov(v, ω) of the last interval's velocity."""
+        self.reset()
+
+    # ---- configuration and reset ----
+
+    @property
+    def geometry(self) -> Geometry:
+        """The geometry in force (a pending one applies from the next answer)."""
+        return self._geometry
+
+    def set_geometry(self, geometry: Geometry) -> None:
+        """The board accepted a new Config_Robot: use it from the next answer on."""
+        self._pending = geometry
+
+    def _use(self, geometry: Geometry) -> None:
+        self._geometry = geometry
+        self._m_left = geometry.circumference_left / geometry.ticks_per_revolution_left
+        self._m_right = geometry.circumference_right / geometry.ticks_per_revolution_right
+        self._baseline = float(geometry.baseline)
+
+    def reset(self, x: float = 0.0, y: float = 0.0, theta: float = 0.0) -> None:
+        """Set the pose (heading unwrapped from theta), clear the covariance and gap count."""
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(theta)):
+            raise ValueError(f"pose must be finite, got x={x}, y={y}, theta={theta}")
+        self.x, self.y = float(x), float(y)
+        self.theta_unwrapped = float(theta)
+        self.theta = wrap_angle(self.theta_unwrapped)
+        self.gaps = 0
+        self._cov = [0.0] * 6
+        """Upper triangle of the (x, y, θ) covariance: xx, xy, xθ, yy, yθ, θθ."""
+
+    # ---- the update ----
+
+    def feed(self, answer: Response, stamp: float, *, lost: int = 0,
+             link_up: bool = False) -> None:
+        """Take one status answer that arrived at stamp (s); lost: answers missed before it.
+
+        link_up: the first answer after the link (re)opened: its ticks count as they are,
+        its `delta_millis` is ignored and the board's own velocities stand in; a gap.
+        """
+        if self._pending is not None:
+            self._use(self._pending)
+            self._pending = None
+        prev = self._prev
+        bx, by = answer.position_x, answer.position_y
+        btheta = math.atan2(-answer.orientation_y, answer.orientation_x)
+        self._prev = (stamp, bx, by, btheta)
+        self.answers += 1
+        if prev is None:  # the origin is defined here: earlier ticks are not ours
+            self._set_firmware_twist(answer)
+            return
+        since = stamp - prev[0]
+        raw_left, raw_right = answer.ticks_left, answer.ticks_right
+        half = self._half_period
+        if link_up:
+            period = 0.0
+            left, right = float(raw_left), float(raw_right)  # no rate known: robot at rest
+            self._prev_rates = None
+        else:
+            ms = answer.delta_millis
+            if since * 1000.0 - ms > 32768.0:  # u16 wrap: the stamps say how many
+                ms += 65536 * round((since * 1000.0 - ms) / 65536.0)
+            period = ms / 1000.0
+            rate_left, rate_right = raw_left / (period + half), raw_right / (period + half)
+            previous = self._prev_rates if not lost else None
+            if previous is not None:
+                rate_left = 0.5 * (rate_left + previous[0])
+                rate_right = 0.5 * (rate_right + previous[1])
+            left, right = raw_left - rate_left * half, raw_right - rate_right * half
+        d_left, d_right = left * self._m_left, right * self._m_right
+        b = self._baseline
+        if link_up:  # the board may have reset meanwhile: its pose proves nothing
+            self.gaps += 1
+            self._step(0.0, 0.0, self.errors.gap_distance_sigma ** 2, GAP_HEADING_FLOOR, 0.0)
+        elif lost:
+            self.gaps += 1
+            self._bridge(prev, since - period, d_left, d_right, period, bx, by, btheta)
+        var_left = self.errors.k_left * abs(d_left)
+        var_right = self.errors.k_right * abs(d_right)
+        self._step((d_left + d_right) * 0.5, (d_right - d_left) / b,
+                   (var_left + var_right) * 0.25, (var_left + var_right) / (b * b),
+                   (var_right - var_left) / (2.0 * b))
+        if period > 0.0:
+            self._prev_rates = (left / period, right / period)
+            self.linear = (d_left + d_right) * 0.5 / period
+            self.angular = (d_right - d_left) / (b * period)
+            quant_left = (1.0 / 6.0 + (left / period * 2.0 * half) ** 2 / 12.0) * self._m_left ** 2
+            quant_right = (1.0 / 6.0 + (right / period * 2.0 * half) ** 2 / 12.0
+                           ) * self._m_right ** 2
+            wl, wr = var_left + quant_left, var_right + quant_right
+            p2 = period * period
+            self.twist_variance = ((wl + wr) * 0.25 / p2, (wl + wr) / (b * b * p2),
+                                   (wr - wl) / (2.0 * b * p2))
+        else:
+            self._set_firmware_twist(answer)
+
+    def _set_firmware_twist(self, answer: Response) -> None:
+        self.linear, self.angular = answer.velocity_linear, answer.velocity_angular
+        self._prev_rates = None
+        v = FIRST_ANSWER_TWIST_VARIANCE
+        self.twist_variance = (v, v, 0.0)
+
+    def _bridge(self, prev: tuple[float, float, float, float], missing: float,
+                d_left: float, d_right: float, period: float,
+                bx: float, by: float, btheta: float) -> None:
+        """Move across the time no answer covered: distance from the board, turn from rates."""
+        missing = max(0.0, missing)
+        covered = (d_left + d_right) * 0.5
+        _, px, py, ptheta = prev
+        turn = wrap_angle(btheta - ptheta)
+        heading = ptheta + 0.5 * turn
+        chord = (bx - px) * math.cos(heading) + (by - py) * math.sin(heading)
+        distance = chord / _sinc(0.5 * turn)[0] - covered
+        b = self._baseline
+        rate_here = (d_right - d_left) / (b * period) if period > 0.0 else 0.0
+        rate_before = self.angular
+        if not (math.isfinite(distance)
+                and abs(distance) <= MAX_BRIDGE_SPEED * (missing + period) + 0.05):
+            distance = 0.5 * (self.linear + (covered / period if period > 0 else 0.0)) * missing
+        rotation = 0.5 * (rate_here + rate_before) * missing
+        errors = self.errors
+        rate_sigma = errors.gap_rate_sigma + 0.5 * abs(rate_here - rate_before)
+        var_wheels = (errors.k_left + errors.k_right) * 0.5 * abs(distance)
+        self._step(distance, rotation, var_wheels * 0.5 + errors.gap_distance_sigma ** 2,
+                   2.0 * var_wheels / (b * b) + (rate_sigma * missing) ** 2 + GAP_HEADING_FLOOR,
+                   0.0)
+
+    def _step(self, d: float, turn: float, var_d: float, var_turn: float,
+              cov_d_turn: float) -> None:
+        """Move along the arc of length d turning by turn; propagate the covariance."""
+        s, ds = _sinc(0.5 * turn)
+        phi = self.theta_unwrapped + 0.5 * turn
+        c, n = math.cos(phi), math.sin(phi)
+        dx, dy = d * s * c, d * s * n
+        xx, xy, xt, yy, yt, tt = self._cov
+        # F Σ Fᵀ with F = [[1, 0, −dy], [0, 1, dx], [0, 0, 1]]
+        xx += -2.0 * dy * xt + dy * dy * tt
+        xy += -dy * yt + dx * xt - dy * dx * tt
+        xt += -dy * tt
+        yy += 2.0 * dx * yt + dx * dx * tt
+        yt += dx * tt
+        # + G Σ_u Gᵀ, G = ∂(x, y, θ)/∂(d, turn)
+        gxd, gyd = s * c, s * n
+        gxt = d * (0.5 * ds * c - 0.5 * s * n)
+        gyt = d * (0.5 * ds * n + 0.5 * s * c)
+        xx += gxd * gxd * var_d + 2.0 * gxd * gxt * cov_d_turn + gxt * gxt * var_turn
+        xy += (gxd * gyd * var_d + (gxd * gyt + gxt * gyd) * cov_d_turn
+               + gxt * gyt * var_turn)
+        yy += gyd * gyd * var_d + 2.0 * gyd * gyt * cov_d_turn + gyt * gyt * var_turn
+        xt += gxd * cov_d_turn + gxt * var_turn
+        yt += gyd * cov_d_turn + gyt * var_turn
+        tt += var_turn
+        self._cov = [xx, xy, xt, yy, yt, tt]
+        self.x += dx
+        self.y += dy
+        self.theta_unwrapped += turn
+        self.theta = wrap_angle(self.theta_unwrapped)
+
+    # ---- what it reports ----
+
+    @property
+    def covariance(self) -> tuple[float, ...]:
+        """The (x, y, θ) covariance, 3×3 row-major."""
+        xx, xy, xt, yy, yt, tt = self._cov
+        return (xx, xy, xt, xy, yy, yt, xt, yt, tt)
+
+    def pose_covariance(self) -> list[float]:
+        """36 numbers, row-major over (x, y, z, roll, pitch, yaw), nav_msgs/Odometry layout."""
+        xx, xy, xt, yy, yt, tt = self._cov
+        out = [0.0] * 36
+        out[0], out[1], out[5] = xx, xy, xt
+        out[6], out[7], out[11] = xy, yy, yt
+        out[30], out[31], out[35] = xt, yt, tt
+        return out
+
+    def twist_covariance(self) -> list[float]:
+        """36 numbers over (vx, vy, vz, ωx, ωy, ωz); only v and ω are measured."""
+        vv, ww, vw = self.twist_variance
+        out = [0.0] * 36
+        out[0], out[5], out[30], out[35] = vv, vw, vw, ww
+        return out
