@@ -114,10 +114,12 @@ class DeadReckoner:
     """Host odometry from status answers; `feed` one at a time, read the attributes after."""
 
     def __init__(self, geometry: Geometry = DEFAULT_GEOMETRY, *,
-                 control_hz: float = CONTROL_HZ, errors: ErrorModel | None = None) -> None:
+                 control_hz: float = CONTROL_HZ, repeated_counts: bool = True,
+                 errors: ErrorModel | None = None) -> None:
         if not (math.isfinite(control_hz) and control_hz > 0):
             raise ValueError(f"control_hz must be positive, got {control_hz!r}")
-        self._half_period = 0.5 / control_hz
+        self._half_period = 0.5 / control_hz if repeated_counts else 0.0
+        """T_c/2, or 0 for a firmware that does not repeat its partial counts."""
         self.errors = errors or ErrorModel()
         self._pending: Geometry | None = None
         self._use(geometry)

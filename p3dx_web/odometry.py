@@ -1,0 +1,120 @@
+"""`HostOdometry`: the server's one pose, a `DeadReckoner` fed from the link, as API messages.
+
+The link thread calls `on_status`, `on_lost` (a status exchange drew no answer) and
+`on_link_up`; the controller calls `on_config` for every accepted Config_Robot; the API
+calls `reset`. A lock keeps a reset from landing inside an update. The board's own pose
+stays in every message as `"firmware"`: it misses every turn step under 0.005 rad.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+from protocol import ConfigRobot, Response, heading_from_orientation, yaw_quaternion
+
+from .reckoner import CONTROL_HZ, DeadReckoner, ErrorModel, Geometry
+
+
+class HostOdometry:
+    """Thread-safe owner of the reckoner; builds the odometry message of each answer."""
+
+    def __init__(self, robot: ConfigRobot, *, control_hz: float = CONTROL_HZ,
+                 repeated_counts: bool = True, errors: ErrorModel | None = None) -> None:
+        self._lock = threading.Lock()
+        self.reckoner = DeadReckoner(Geometry.of(robot), control_hz=control_hz,
+                                     repeated_counts=repeated_counts, errors=errors)
+        self._lost = 0
+        self._link_up = False
+        self.lost_total = 0
+        """Status exchanges that drew no answer since start (the gaps count is since reset)."""
+
+    def on_config(self, robot: ConfigRobot) -> None:
+        """The board accepted this geometry: it applies from the next answer."""
+        with self._lock:
+            self.reckoner.set_geometry(Geometry.of(robot))
+
+    def on_lost(self) -> None:
+        """A status exchange in Run drew no (good) answer: the board may have reset its counts."""
+        with self._lock:
+            self._lost += 1
+            self.lost_total += 1
+
+    def on_link_up(self) -> None:
+        """The link (re)opened or re-learnt the mode: the next answer starts afresh."""
+        with self._lock:
+            self._link_up = True
+
+    def on_status(self, status: Response, stamp: float, seq: int) -> dict[str, Any]:
+        """Feed one status answer; the API's odometry message for it."""
+        with self._lock:
+            lost, self._lost = self._lost, 0
+            link_up, self._link_up = self._link_up, False
+            self.reckoner.feed(status, stamp, lost=lost, link_up=link_up)
+            return odometry_message(self.reckoner, status, stamp, seq)
+
+    def reset(self, x: float = 0.0, y: float = 0.0, theta: float = 0.0) -> Pose:
+        """Set the host pose and clear its covariance and gap count (the board's pose stays)."""
+        with self._lock:
+            self.reckoner.reset(x, y, theta)
+            return Pose(self.reckoner.x, self.reckoner.y, self.reckoner.theta)
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A planar pose in the odom frame: m, m, rad (CCW positive)."""
+
+    x: float
+    y: float
+    theta: float
+
+
+def odometry_message(reckoner: DeadReckoner, status: Response, stamp: float,
+                     seq: int) -> dict[str, Any]:
+    """The API's odometry message (REP-103): the host's pose and twist, the board's beside."""
+    theta = reckoner.theta
+    _, _, qz, qw = yaw_quaternion(theta)
+    return {
+        "stamp": stamp,
+        "seq": seq,
+        "frame_id": "odom",
+        "child_frame_id": "base_link",
+        "pose": {"x": reckoner.x, "y": reckoner.y, "theta": theta,
+                 "theta_unwrapped": reckoner.theta_unwrapped,
+                 "orientation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw},
+                 "covariance": reckoner.pose_covariance()},
+        "twist": {"linear": reckoner.linear, "angular": reckoner.angular,
+                  "covariance": reckoner.twist_covariance()},
+        "firmware": {"x": status.position_x, "y": status.position_y,
+                     "theta": heading_from_orientation(status.orientation_x,
+                                                       status.orientation_y) + 0.0,
+                     "linear": status.velocity_linear, "angular": status.velocity_angular},
+        "ticks": {"left": status.ticks_left, "right": status.ticks_right},
+        "delta_ms": status.delta_millis,
+        "gaps": reckoner.gaps,
+    }
+
+
+class TruthFrame:
+    """The emulator's true pose in the odom frame of the last reset (demo only)."""
+
+    def __init__(self) -> None:
+        self._origin = (0.0, 0.0, 0.0)
+        """(x, y, θ) of the transform from the emulator's world to the odom frame."""
+
+    def rebase(self, truth: Pose, pose: Pose) -> None:
+        """At a reset: the true pose now is the host's new pose in the odom frame."""
+        turn = pose.theta - truth.theta
+        c, s = math.cos(turn), math.sin(turn)
+        self._origin = (pose.x - (c * truth.x - s * truth.y),
+                        pose.y - (s * truth.x + c * truth.y), turn)
+
+    def apply(self, truth: Pose) -> Pose:
+        """A true pose from the emulator's world, in the odom frame."""
+        ox, oy, turn = self._origin
+        c, s = math.cos(turn), math.sin(turn)
+        theta = math.remainder(truth.theta + turn, math.tau)
+        return Pose(ox + c * truth.x - s * truth.y, oy + s * truth.x + c * truth.y,
+                    math.pi if theta == -math.pi else theta)
