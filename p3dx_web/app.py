@@ -7,7 +7,6 @@ import contextlib
 import io
 import logging
 import sys
-import time
 from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
@@ -22,13 +21,12 @@ from .link import RobotLink
 from .profile import DEMO_PROFILE_PATH, load_requests
 from .robot import RobotController
 from .routers import config, control, state
+from .scene_listener import SceneListener
 from .settings import Settings
-from .ws import TeleopHub
+from .ws import OdometryFanout, TeleopHub
 from .ws import router as ws_router
 
 log = logging.getLogger(__name__)
-TRUTH_PERIOD = 0.25
-"""s: how often the demo's ground truth is drawn (a few Hz)."""
 DEMO_SWITCH_INTERVAL = 0.0005
 """s: the demo's emulator paces bytes on a thread of this process; with Python's default 5 ms
 GIL switch interval a busy server starves it (measured: 20 exchanges/s instead of 44)."""
@@ -100,7 +98,11 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
                      transaction_timeout=timeout, profile=profile)
     controller = RobotController(settings, link, asyncio.get_running_loop())
     app.state.controller = controller
+    stack.callback(controller.bus.stop)  # outputs stop after the link (registered later)
+    app.state.odometry_fanout = OdometryFanout()
     app.state.teleop = TeleopHub(controller)
+    controller.bus.add_listener(app.state.odometry_fanout)
+    controller.bus.add_listener(app.state.teleop)
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)
@@ -139,17 +141,6 @@ async def _start_viser(app: FastAPI, settings: Settings, controller: RobotContro
         log.warning("p3dx_web.scene is not there: the 3D scene shows no robot")
         return
     scene: Any = RobotScene(server, show_truth=settings.demo)
-    handle = app.state.emulator
-    last_truth = [0.0]
-
-    def on_pose(x: float, y: float, theta: float) -> None:
-        scene.update_pose(x, y, theta)
-        now = time.monotonic()
-        if handle is not None and now - last_truth[0] >= TRUTH_PERIOD:
-            last_truth[0] = now
-            with handle.lock:
-                truth = handle.emulator.ground_truth
-            scene.update_truth(truth.x, truth.y, truth.theta)
-
-    controller.add_pose_listener(on_pose)
-    stack.callback(controller.remove_pose_listener, on_pose)  # before viser stops
+    listener = SceneListener(scene, app.state.emulator)
+    controller.bus.add_listener(listener)
+    stack.callback(controller.bus.remove_listener, listener)  # before viser stops

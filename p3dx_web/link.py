@@ -11,7 +11,8 @@ and realigning the board's 41-byte window are `wire.FramedPort`'s job. If the po
 requests fail with `LinkClosed` and the port is reopened with backoff; on the way back up the
 link learns the mode by probing, zero first (and Emergency_Begin first if the e-stop is latched).
 The same re-learning follows a stall (the board fell silent, then spoke again: it may have reset).
-Unsolicited frames (fault pin, UART errors) become `LinkEvent`s for the event listeners.
+Unsolicited frames (fault pin, UART errors) become `LinkEvent`s. Everything the link sees is
+told to one `LinkObserver` (the controller), which turns it into events for the outputs.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import serial
 
@@ -38,7 +40,7 @@ from protocol import (
 )
 
 from .command import Twist
-from .mode import STATUS_TYPES, Followup, ModeTracker, RobotMode
+from .mode import Followup, ModeTracker, RobotMode
 from .wire import FramedPort, LinkClosed, LinkError, LinkEvent, LinkStats, LinkTimeout
 
 __all__ = ["LinkClosed", "LinkError", "LinkEvent", "LinkStats", "LinkTimeout", "RobotLink"]
@@ -53,9 +55,23 @@ class _Job:
     retries: int = 0
 
 
-OdometryListener = Callable[[Response, float], None]
-ResultListener = Callable[[Request, Response], None]
 VelocityProvider = Callable[[float], Twist | None]
+
+
+class LinkObserver(Protocol):
+    """What the link tells its owner, from the link thread (each call must be quick)."""
+
+    def on_exchange(self, request: Request, answer: Response | None, stamp: float) -> None:
+        """request went out; answer is None when none came (timeout); stamp is Unix time."""
+
+    def on_state(self) -> None:
+        """Connected, ready or the inferred mode changed."""
+
+    def on_unsolicited(self, event: LinkEvent) -> None:
+        """The board sent a frame nobody asked for (fault pin, UART error)."""
+
+    def on_wire(self, direction: str, data: bytes) -> None:
+        """Bytes written ("tx") or read ("rx") on the port, as they were."""
 
 
 class RobotLink:
@@ -96,10 +112,10 @@ class RobotLink:
         self.velocity_unconfirmed: Callable[[], None] | None = None
         """Called when a SetVelocity drew no Ok (lost, UART error, refused): a zero that was
         meant to stop the robot must go out again, not count as sent."""
-        self._odometry_listeners: list[OdometryListener] = []
-        self._result_listeners: list[ResultListener] = []
-        self._state_listeners: list[Callable[[], None]] = []
-        self._event_listeners: list[Callable[[LinkEvent], None]] = []
+        self.observer: LinkObserver | None = None
+        """Set once, before start(); told every exchange, state change and wire byte."""
+        self.last_error: str | None = None
+        """Why the port last failed to open or went down (the OS reason)."""
         self.events: deque[LinkEvent] = deque(maxlen=RECENT_EVENTS)
         """The most recent unsolicited frames, oldest first."""
         self._thread = threading.Thread(target=self._run, name="p3dx-link", daemon=True)
@@ -108,22 +124,6 @@ class RobotLink:
     def mode(self) -> RobotMode:
         """The firmware's mode as inferred so far."""
         return self.tracker.mode
-
-    def add_odometry_listener(self, listener: OdometryListener) -> None:
-        """Call listener(status, unix_stamp) from the link thread for every status answer."""
-        self._odometry_listeners.append(listener)
-
-    def add_result_listener(self, listener: ResultListener) -> None:
-        """Call listener(request, answer) from the link thread for every answered request."""
-        self._result_listeners.append(listener)
-
-    def add_state_listener(self, listener: Callable[[], None]) -> None:
-        """Call listener() from the link thread when connected or mode change."""
-        self._state_listeners.append(listener)
-
-    def add_event_listener(self, listener: Callable[[LinkEvent], None]) -> None:
-        """Call listener(event) from the link thread for every unsolicited frame."""
-        self._event_listeners.append(listener)
 
     def start(self) -> None:
         """Start the link thread (it opens the port and keeps it open)."""
@@ -206,10 +206,12 @@ class RobotLink:
             port = serial.serial_for_url(
                 self.url, baudrate=self._baudrate, timeout=0.005, write_timeout=1.0
             )
-        except (serial.SerialException, OSError, ValueError):
+        except (serial.SerialException, OSError, ValueError) as exc:
+            self.last_error = str(exc)
             return False
         self._wire = FramedPort(port, crc=self._crc, timeout=self._timeout, stats=self.stats,
-                                on_event=self._on_unsolicited)
+                                on_event=self._on_unsolicited, tap=self._on_wire)
+        self.last_error = None
         return True
 
     def _link_up(self) -> None:
@@ -230,6 +232,7 @@ class RobotLink:
         self._next_poll = time.monotonic() + self._period
 
     def _link_down(self, exc: BaseException) -> None:
+        self.last_error = str(exc)
         wire, self._wire = self._wire, None
         if wire is not None:
             wire.close()
@@ -342,28 +345,25 @@ class RobotLink:
         unconfirmed = answer is None or answer.result != Result.Ok
         if unconfirmed and isinstance(request, RunSetVelocity) and self.velocity_unconfirmed:
             self.velocity_unconfirmed()
-        if answer is None:
-            return None
-        if isinstance(request, ConfigLed) and answer.result == Result.Ok:
+        if answer is not None and isinstance(request, ConfigLed) and answer.result == Result.Ok:
             self.probe_led = request
-        for result_listener in self._result_listeners:
-            result_listener(request, answer)
-        listeners = self._odometry_listeners
-        if listeners and request.type in STATUS_TYPES and answer.result == Result.Ok:
-            stamp = time.time()
-            for listener in listeners:
-                listener(answer, stamp)
+        if self.observer is not None:
+            self.observer.on_exchange(request, answer, time.time())
         return answer
 
     def _notify_state(self) -> None:
-        for listener in self._state_listeners:
-            listener()
+        if self.observer is not None:
+            self.observer.on_state()
 
     def _on_unsolicited(self, frame: Response) -> None:
         event = LinkEvent.of(frame, time.time())
         self.events.append(event)
-        for listener in self._event_listeners:
-            listener(event)
+        if self.observer is not None:
+            self.observer.on_unsolicited(event)
+
+    def _on_wire(self, direction: str, data: bytes) -> None:
+        if self.observer is not None:
+            self.observer.on_wire(direction, data)
 
 
 def _fail(job: _Job, exc: LinkError) -> None:

@@ -2,19 +2,19 @@
 
 It joins the link (thread) to the arbiter and the API: velocity commands go through the
 `CommandArbiter` under a lock (the link thread asks it for the next velocity each poll),
-answers update the last accepted config, and odometry, state changes and link events
-(fault pin, UART errors: every held command is dropped, zero goes out) are handed to the
-event loop with `call_soon_threadsafe` and fanned out to subscribers.
+answers update the last accepted config, and it is the link's one observer: odometry, state
+changes, link events (fault pin, UART errors: every held command is dropped, zero goes out),
+commands on the wire, accepted configuration and raw wire bytes become typed events on
+`self.bus` (`events.py`), which every output listens to.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
+import dataclasses
 import logging
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,17 +31,20 @@ from protocol import (
     Response,
     Result,
     RunSetVelocity,
+    crc_ok,
     heading_from_orientation,
     yaw_quaternion,
 )
 
+from . import events
 from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
+from .events import EventBus
 from .link import LinkClosed, LinkEvent, RobotLink
-from .mode import RobotMode
+from .mode import STATUS_TYPES, RobotMode
 from .settings import Settings
 
-ODOMETRY_QUEUE_SIZE = 16
 log = logging.getLogger(__name__)
+CONFIG_KINDS: dict[type, str] = {ConfigRobot: "robot", ConfigPid: "pid", ConfigLed: "led"}
 
 
 class CommandRefused(Exception):
@@ -90,16 +93,13 @@ class RobotController:
         """Counts latches, so a release racing a newer latch does not undo it."""
         self.driver: str | None = None
         self._seq = 0
-        self._odometry_queues: set[asyncio.Queue[str]] = set()
-        self._state_listeners: list[Callable[[], None]] = []
-        self._pose_listeners: list[Callable[[float, float, float], None]] = []
-        self._event_listeners: list[Callable[[dict[str, Any]], None]] = []
+        self.bus = EventBus(loop)
+        """Every output listens here (`events.Listener`); nothing else is told anything."""
+        self._seen_mode = RobotMode.UNKNOWN
+        self._seen_connected = False
         link.velocity_provider = self._provide_velocity
         link.velocity_unconfirmed = self._zero_again
-        link.add_result_listener(self._on_result)
-        link.add_odometry_listener(self._on_status)
-        link.add_state_listener(self._on_link_state)
-        link.add_event_listener(self._on_link_event)
+        link.observer = self
 
     @property
     def mode(self) -> RobotMode:
@@ -110,27 +110,9 @@ class RobotController:
         """Send one request through the link and await the board's answer."""
         return await asyncio.wrap_future(self.link.submit(request, urgent=urgent))
 
-    def add_state_listener(self, listener: Callable[[], None]) -> None:
-        """Call listener() on the event loop when mode, connection, e-stop or driver change."""
-        self._state_listeners.append(listener)
-
-    def add_event_listener(self, listener: Callable[[dict[str, Any]], None]) -> None:
-        """Call listener(event) on the event loop for each unsolicited frame (`LinkEvent`)."""
-        self._event_listeners.append(listener)
-
-    def add_pose_listener(self, listener: Callable[[float, float, float], None]) -> None:
-        """Call listener(x, y, theta) on the event loop for each new odometry."""
-        self._pose_listeners.append(listener)
-
-    def remove_pose_listener(self, listener: Callable[[float, float, float], None]) -> None:
-        """Stop calling listener."""
-        if listener in self._pose_listeners:
-            self._pose_listeners.remove(listener)
-
     def state_changed(self) -> None:
-        """Tell state listeners (call on the event loop)."""
-        for listener in self._state_listeners:
-            listener()
+        """Tell every output that mode, connection, e-stop or driver may have changed."""
+        self.bus.publish(events.StateChanged(time.time()))
 
     # ---- velocity commands ----
 
@@ -183,6 +165,7 @@ class RobotController:
             self.link.estop_latched = True
             self.link.drop_velocity()
             self.latch_source = source
+            self.bus.publish(events.EstopChanged(time.time(), True, source))
             self._loop.call_soon(self.state_changed)
             return await self.request(EmergencyBegin(), urgent=True)
         if not self.link.connected:
@@ -195,6 +178,7 @@ class RobotController:
             self.arbiter.unlatch()
         self.link.estop_latched = False
         self.latch_source = None
+        self.bus.publish(events.EstopChanged(time.time(), False, source))
         self.state_changed()
         return answer
 
@@ -205,16 +189,20 @@ class RobotController:
         return {"active": self.arbiter.latched or in_emergency,
                 "latched": self.arbiter.latched, "source": source}
 
-    # ---- link thread callbacks ----
+    # ---- the link's observer (link thread) ----
 
-    def _on_result(self, request: Request, answer: Response) -> None:
-        if answer.result == Result.Ok:
-            if isinstance(request, ConfigRobot):
-                self.config.robot = request
-            elif isinstance(request, ConfigPid):
-                self.config.pid = request
-            elif isinstance(request, ConfigLed):
-                self.config.led = request
+    def on_exchange(self, request: Request, answer: Response | None, stamp: float) -> None:
+        """Config accepted, command on the wire, odometry: each becomes an event."""
+        if self.bus.wants(events.Exchange):
+            self.bus.publish(events.Exchange(stamp, request, answer))
+        if answer is None:
+            return
+        ok = answer.result == Result.Ok
+        kind = CONFIG_KINDS.get(type(request))
+        if ok and kind is not None:
+            setattr(self.config, kind, request)
+            self.bus.publish(events.ConfigAccepted(stamp, kind,  # type: ignore[arg-type]
+                                                   _fields(request)))
         if isinstance(request, RunSetVelocity):
             with self._lock:
                 output, source = self.arbiter.output, self.arbiter.output_source
@@ -222,24 +210,44 @@ class RobotController:
             self.wire_command = WireCommand(
                 request.linear, request.angular, source if mine else "server"
             )
+            if ok:
+                self.bus.publish(events.CommandSent(stamp, request.linear, request.angular,
+                                                    self.wire_command.source))
+        if ok and request.type in STATUS_TYPES:
+            self._on_status(answer, stamp)
 
-    def _on_link_state(self) -> None:
+    def on_state(self) -> None:
+        """The link came up, went down, or the mode changed: zero, and tell the outputs."""
         if not self.link.connected or self.link.mode is not RobotMode.RUN:
             with self._lock:
                 self.arbiter.clear()  # nothing resumes by itself after this
                 self.arbiter.mark_zero_pending()
             self.link.drop_velocity()
-        self._loop.call_soon_threadsafe(self.state_changed)
+        stamp = time.time()
+        connected, mode = self.link.connected, self.mode
+        if connected != self._seen_connected:
+            self._seen_connected = connected
+            self.bus.publish(events.LinkStatus(stamp, connected, self.link.url,
+                                               None if connected else self.link.last_error))
+        if mode is not self._seen_mode:
+            previous, self._seen_mode = self._seen_mode, mode
+            self.bus.publish(events.ModeChanged(stamp, mode.value, previous.value))
+        self.bus.publish(events.StateChanged(stamp))
 
-    def _on_link_event(self, event: LinkEvent) -> None:
+    def on_unsolicited(self, event: LinkEvent) -> None:
+        """The firmware stopped the motors (fault pin) or saw a UART error: hold zero."""
         with self._lock:
             self.arbiter.clear()  # the firmware stopped the motors: nothing resumes by itself
             self.arbiter.mark_zero_pending()
-        self._loop.call_soon_threadsafe(self._publish_event, event.as_dict())
+        self.bus.publish(events.LinkNotice(event.stamp, event.as_dict()))
 
-    def _publish_event(self, event: dict[str, Any]) -> None:
-        for listener in self._event_listeners:
-            listener(event)
+    def on_wire(self, direction: str, data: bytes) -> None:
+        """Raw bytes, published only while some output (a recorder) wants them."""
+        if not self.bus.wants(events.WireFrame):
+            return
+        ok = direction == "tx" or crc_ok(data)
+        self.bus.publish(events.WireFrame(time.time(), direction,  # type: ignore[arg-type]
+                                          data, ok))
 
     def _on_status(self, status: Response, stamp: float) -> None:
         self._seq += 1
@@ -247,36 +255,13 @@ class RobotController:
         command = self.wire_command
         message["command"] = {"linear": command.linear, "angular": command.angular,
                               "source": command.source}
-        self._loop.call_soon_threadsafe(self._publish, message)
-
-    def _publish(self, message: dict[str, Any]) -> None:
         self.latest_odometry = message
-        encoded = json.dumps(message)
-        for queue in self._odometry_queues:
-            if queue.full():
-                queue.get_nowait()
-            queue.put_nowait(encoded)
-        pose = message["pose"]
-        for listener in self._pose_listeners:
-            try:
-                listener(pose["x"], pose["y"], pose["theta"])
-            except Exception:  # the scene must never stop the odometry stream
-                log.exception("pose listener failed")
+        self.bus.publish(events.Odometry(stamp, message))
 
-    def subscribe_odometry(self) -> asyncio.Queue[str]:
-        """A bounded queue of encoded odometry messages (the oldest dropped when full)."""
-        queue: asyncio.Queue[str] = asyncio.Queue(ODOMETRY_QUEUE_SIZE)
-        self._odometry_queues.add(queue)
-        return queue
 
-    @property
-    def odometry_subscribers(self) -> int:
-        """How many odometry streams are being fed."""
-        return len(self._odometry_queues)
-
-    def unsubscribe_odometry(self, queue: asyncio.Queue[str]) -> None:
-        """Stop feeding queue."""
-        self._odometry_queues.discard(queue)
+def _fields(request: Request) -> dict[str, Any]:
+    """A config request's fields by their firmware names."""
+    return dataclasses.asdict(request)
 
 
 def _consume(future: asyncio.Future[Response]) -> None:

@@ -116,8 +116,11 @@ class FramedPort:
     """An open port plus the host-side framer; `transact` raises serial errors to the caller."""
 
     def __init__(self, port: serial.SerialBase, *, crc: bool, timeout: float,
-                 stats: LinkStats, on_event: Callable[[Response], None] | None = None) -> None:
+                 stats: LinkStats, on_event: Callable[[Response], None] | None = None,
+                 tap: Callable[[str, bytes], None] | None = None) -> None:
         self.port = port
+        self.tap = tap
+        """Told every byte written ("tx") and read ("rx"), as it was (for a recorder)."""
         self._crc = crc
         self._timeout = timeout
         self.stats = stats
@@ -150,8 +153,11 @@ class FramedPort:
         port = self.port
         if port.in_waiting:
             self._absorb(port.read(port.in_waiting))
-        port.write(self._status_frame if request.__class__ is RunGetStatus
-                   else encode(request, crc=self._crc))
+        frame = (self._status_frame if request.__class__ is RunGetStatus
+                 else encode(request, crc=self._crc))
+        port.write(frame)
+        if self.tap is not None:
+            self.tap("tx", frame)
         stats = self.stats
         stats.tx_frames += 1
         sent = time.monotonic()
@@ -201,6 +207,8 @@ class FramedPort:
         """Feed bytes to the framer; count; set unsolicited fault frames aside."""
         if not data:
             return []
+        if self.tap is not None:
+            self.tap("rx", data)
         answers: list[Response] = []
         stats, reader = self.stats, self._reader
         for message in reader.feed(data):
@@ -243,15 +251,21 @@ class FramedPort:
         port = self.port
         rtt = (self.stats.rtt_ms or 1000.0 * self._timeout) / 1000.0
         wait = min(self._timeout, max(FILLER_WAIT_MIN, 2.0 * rtt))
+        tap = self.tap
         for sent in range(1, MAX_FILLERS + 1):
             port.write(FILLER)
+            if tap is not None:
+                tap("tx", FILLER)
             self.stats.fillers += 1
             self.stats.last_realign_fillers = sent
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline:
-                if port.read(max(1, port.in_waiting)):
+                data = port.read(max(1, port.in_waiting))
+                if data:
                     time.sleep(self._timeout / 2)
                     if port.in_waiting:
-                        port.read(port.in_waiting)
+                        data += port.read(port.in_waiting)
+                    if tap is not None:
+                        tap("rx", data)
                     self._reader.clear()
                     return

@@ -5,6 +5,8 @@ once one send has been stuck for `SLOW_CLIENT_TIMEOUT` s, is dropped; nobody els
 Teleop clients get state messages (mode, e-stop, driver, connected, stalled) and an
 `{"type": "event", "kind": "fault_pin" | "uart_error", ...}` for each unsolicited frame.
 Who may connect is decided before either handler runs, by `access.AccessMiddleware`.
+Both are listeners of the controller's event bus (`events.py`): `OdometryFanout` and
+`TeleopHub`, registered once in the app's lifespan.
 """
 
 from __future__ import annotations
@@ -18,23 +20,64 @@ from typing import Any
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from pydantic import ValidationError
 
+from . import events
 from .command import TELEOP, DriverSeat
 from .link import LinkClosed
 from .robot import CommandRefused, RobotController, consume
 from .schemas import VelocityRequest
 
 router = APIRouter(tags=["websocket"])
+ODOMETRY_QUEUE_SIZE = 16
 MAX_TELEOP_MESSAGE = 1024
 SLOW_CLIENT_TIMEOUT = 5.0
 """s a single odometry send may stay blocked (the client stopped reading) before it is dropped."""
 
 
+class OdometryFanout:
+    """A bus listener: each odometry message, encoded once, into every client's bounded queue."""
+
+    accepts: tuple[type[events.Event], ...] = (events.Odometry,)
+
+    def __init__(self) -> None:
+        self._queues: set[asyncio.Queue[str]] = set()
+
+    @property
+    def clients(self) -> int:
+        """How many odometry streams are being fed."""
+        return len(self._queues)
+
+    def subscribe(self) -> asyncio.Queue[str]:
+        """A bounded queue of encoded odometry messages (the oldest dropped when full)."""
+        queue: asyncio.Queue[str] = asyncio.Queue(ODOMETRY_QUEUE_SIZE)
+        self._queues.add(queue)
+        return queue
+
+    def unsubscribe(self, queue: asyncio.Queue[str]) -> None:
+        """Stop feeding queue."""
+        self._queues.discard(queue)
+
+    def on_event(self, event: events.Event) -> None:
+        """Queue the message for every client (the oldest is dropped for a full queue)."""
+        assert isinstance(event, events.Odometry)
+        if not self._queues:
+            return
+        encoded = event.encoded
+        for queue in self._queues:
+            if queue.full():
+                queue.get_nowait()
+            queue.put_nowait(encoded)
+
+    def stop(self) -> None:
+        """Feed nobody any more."""
+        self._queues.clear()
+
+
 @router.websocket("/ws/odometry")
 async def odometry_stream(websocket: WebSocket) -> None:
     """Push every new odometry message (with the commanded velocity) to this client."""
-    controller: RobotController = websocket.app.state.controller
+    fanout: OdometryFanout = websocket.app.state.odometry_fanout
     await websocket.accept()
-    queue = controller.subscribe_odometry()
+    queue = fanout.subscribe()
     sender = asyncio.create_task(_send_odometry(websocket, queue))
     receiver: asyncio.Task[Any] | None = None
     try:
@@ -46,7 +89,7 @@ async def odometry_stream(websocket: WebSocket) -> None:
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
-        controller.unsubscribe_odometry(queue)
+        fanout.unsubscribe(queue)
         await _cancel(sender, receiver)
 
 
@@ -70,14 +113,28 @@ async def _cancel(*tasks: asyncio.Task[Any] | None) -> None:
 
 
 class TeleopHub:
-    """Teleop clients, the driver seat, and the state message each of them is sent."""
+    """Teleop clients, the driver seat, and the state message each of them is sent.
+
+    A bus listener: every `StateChanged` sends each client a fresh state message, every
+    `LinkNotice` an event message.
+    """
+
+    accepts: tuple[type[events.Event], ...] = (events.StateChanged, events.LinkNotice)
 
     def __init__(self, controller: RobotController) -> None:
         self.controller = controller
         self.seat = DriverSeat()
         self.outboxes: dict[str, asyncio.Queue[dict[str, Any]]] = {}
-        controller.add_state_listener(self.broadcast)
-        controller.add_event_listener(self.broadcast_event)
+
+    def on_event(self, event: events.Event) -> None:
+        """State change → state message; unsolicited frame → event message."""
+        if isinstance(event, events.LinkNotice):
+            self.broadcast_event(event.event)
+        else:
+            self.broadcast()
+
+    def stop(self) -> None:
+        """Nothing held beyond the clients' own sockets."""
 
     def state_for(self, client: str) -> dict[str, Any]:
         """The state message as client sees it."""

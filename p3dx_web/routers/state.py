@@ -34,7 +34,7 @@ async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
 
 
 @router.get("/state")
-async def state(controller: Controller) -> dict[str, Any]:
+async def state(request: Request, controller: Controller) -> dict[str, Any]:
     """Mode, link counters (`stalled`: the board went silent), recent unsolicited frames
     (`events`: fault pin, UART errors), latest odometry, accepted config, command, e-stop."""
     link = controller.link
@@ -55,7 +55,7 @@ async def state(controller: Controller) -> dict[str, Any]:
                     "source": command.source},
         "emergency": controller.emergency_state(),
         "driver": controller.driver,
-        "odometry_clients": controller.odometry_subscribers,
+        "odometry_clients": request.app.state.odometry_fanout.clients,
     }
 
 

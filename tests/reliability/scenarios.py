@@ -15,6 +15,7 @@ from typing import Any
 from fastapi.testclient import TestClient
 
 from emulator.transport import EmulatorHandle
+from p3dx_web import events
 from p3dx_web.robot import RobotController
 from protocol import MessageType, Request, Response, Result
 from tests.reliability.faults import ProducedFrames
@@ -23,12 +24,19 @@ from tests.web.conftest import controller_of, wait_for
 
 @dataclass
 class AnswerLog:
-    """Every answer the link accepted, with the monotonic time it came in."""
+    """A bus listener: every answer the link accepted, with the monotonic time it was told."""
 
     answers: list[tuple[float, Request, Response]] = field(default_factory=list)
+    accepts: tuple[type[events.Event], ...] = (events.Exchange,)
 
-    def __call__(self, request: Request, answer: Response) -> None:
-        self.answers.append((time.monotonic(), request, answer))
+    def on_event(self, event: events.Event) -> None:
+        """Log an answered exchange."""
+        assert isinstance(event, events.Exchange)
+        if event.answer is not None:
+            self.answers.append((time.monotonic(), event.request, event.answer))
+
+    def stop(self) -> None:
+        """Nothing to release."""
 
     def first_ok_status_after(self, start: float) -> float | None:
         """Time of the first Ok status answer after start."""
@@ -39,11 +47,28 @@ class AnswerLog:
         return None
 
 
+@dataclass
+class PoseLog:
+    """A bus listener: the (x, y) of every odometry message."""
+
+    poses: list[tuple[float, float]]
+    accepts: tuple[type[events.Event], ...] = (events.Odometry,)
+
+    def on_event(self, event: events.Event) -> None:
+        """Log the message's position."""
+        assert isinstance(event, events.Odometry)
+        pose = event.message["pose"]
+        self.poses.append((pose["x"], pose["y"]))
+
+    def stop(self) -> None:
+        """Nothing to release."""
+
+
 def logged(client: TestClient) -> tuple[RobotController, AnswerLog]:
     """The app's controller, and a log of every answer its link accepts from now on."""
     controller = controller_of(client)
     log = AnswerLog()
-    controller.link.add_result_listener(log)
+    controller.bus.add_listener(log)
     return controller, log
 
 
@@ -76,7 +101,7 @@ def damage_window(client: TestClient, board: EmulatorHandle, produced: ProducedF
     """Damage the line at rate until enough() says so, then clean it and let the link settle."""
     controller, log = logged(client)
     poses: list[tuple[float, float]] = []
-    controller.add_pose_listener(lambda x, y, _theta: poses.append((x, y)))
+    controller.bus.add_listener(PoseLog(poses))
     tx_before = controller.link.stats.tx_frames
     set_rate(rate)
     try:

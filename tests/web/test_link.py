@@ -12,11 +12,32 @@ from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty, serve_tcp
 from p3dx_web.command import Twist
 from p3dx_web.link import LinkClosed, LinkTimeout, RobotLink
-from p3dx_web.mode import RobotMode
+from p3dx_web.mode import STATUS_TYPES, RobotMode
 from p3dx_web.profile import load_requests
-from protocol import ModeChangeRun, Response, Result
+from p3dx_web.wire import LinkEvent
+from protocol import ModeChangeRun, Request, Response, Result
 
 from .conftest import wait_for
+
+
+class StatusLog:
+    """A `LinkObserver` that keeps every Ok status answer and ignores the rest."""
+
+    def __init__(self, statuses: list[Response]) -> None:
+        self.statuses = statuses
+
+    def on_exchange(self, request: Request, answer: Response | None, stamp: float) -> None:
+        if answer is not None and answer.result == Result.Ok and request.type in STATUS_TYPES:
+            self.statuses.append(answer)
+
+    def on_state(self) -> None:
+        pass
+
+    def on_unsolicited(self, event: LinkEvent) -> None:
+        pass
+
+    def on_wire(self, direction: str, data: bytes) -> None:
+        pass
 
 
 @pytest.fixture
@@ -41,7 +62,7 @@ def test_tcp_url_learns_config_and_pushes_the_profile(tcp_board: EmulatorHandle)
         answer = link.submit(ModeChangeRun()).result(timeout=5)
         assert answer.result == Result.Ok and link.mode is RobotMode.RUN
         statuses: list[Response] = []
-        link.add_odometry_listener(lambda status, stamp: statuses.append(status))
+        link.observer = StatusLog(statuses)
         link.set_velocity(Twist(0.2, 0.0)).result(timeout=5)
         wait_for(lambda: len(statuses) > 5, what="polls")
     finally:
