@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig, load_profile
+from p3dx_web.odometry import repeats_counts
 from p3dx_web.reckoner import DeadReckoner, Geometry, wrap_angle
 from protocol import ModeChangeRun, Response, RunSetVelocity, decode, encode
 
@@ -98,11 +99,6 @@ def _answers(board: Emulator, course: list[Segment], seed: int
             yield answer, board.now + FRAME_TIME
 
 
-def repeats_counts(config: EmulatorConfig) -> bool:
-    """Whether this emulated firmware repeats its partial counts in each status answer."""
-    return bool(getattr(config, "repeated_counts", False))
-
-
 def run_course(course: list[Segment], config: EmulatorConfig, seed: int = 1
                ) -> tuple[Track, Track, list[tuple[Response, float]]]:
     """One course on a fresh board: (board's errors, host's errors, the answers)."""
@@ -170,7 +166,7 @@ def cost_rows(answers: list[tuple[Response, float]], quick: bool) -> list[Row]:
         Row("protocol.decode per status frame", bare * 1e6, "µs", "baseline"),
         Row("reckoner feed per answer", feed * 1e6, "µs", "target ≤ 5"),
         Row("reckoner feed per answer after a loss (bridged)", lost * 1e6, "µs"),
-        Row("reckoner feed / decode", feed / bare, "ratio", "the reckoner's share next to decoding"),
+        Row("reckoner feed / decode", feed / bare, "ratio", "the reckoner next to decoding"),
     ]
 
 

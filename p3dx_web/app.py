@@ -14,13 +14,16 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
+from protocol import DEFAULT_ROBOT
+
 from . import __version__
 from .access import AccessMiddleware, AccessPolicy
 from .deps import EXCEPTION_HANDLERS
 from .link import RobotLink
-from .profile import DEMO_PROFILE_PATH, load_requests
+from .odometry import HostOdometry, TruthFrame, repeats_counts
+from .profile import DEMO_PROFILE_PATH, load_emulator_values, load_error_model, load_requests
 from .robot import RobotController
-from .routers import config, control, state
+from .routers import config, control, odometry, state
 from .scene_listener import SceneListener
 from .settings import Settings
 from .ws import OdometryFanout, TeleopHub
@@ -71,6 +74,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(state.router)
     app.include_router(config.router)
     app.include_router(control.router)
+    app.include_router(odometry.router)
     app.include_router(ws_router)
     page = static_dir()
     if page is not None:
@@ -84,19 +88,30 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     profile_path = settings.profile or (DEMO_PROFILE_PATH if settings.demo else None)
     profile = load_requests(profile_path) if profile_path else []
     app.state.emulator = None
+    app.state.truth_frame = None
     timeout = settings.transaction_timeout
+    control_hz, repeated_counts = settings.control_hz, settings.repeated_counts
     if settings.demo:
+        from emulator import Emulator, EmulatorConfig
         from emulator.transport import serve_pty
 
         sys.setswitchinterval(min(sys.getswitchinterval(), DEMO_SWITCH_INTERVAL))
         timeout = max(timeout, DEMO_TRANSACTION_TIMEOUT)
-        handle = serve_pty(baud=115200)
+        physics = (EmulatorConfig.from_mapping(load_emulator_values(settings.demo_profile))
+                   if settings.demo_profile else EmulatorConfig())
+        control_hz = physics.control_hz  # the demo knows its board's rate exactly
+        repeated_counts = repeats_counts(physics)
+        handle = serve_pty(Emulator(physics), baud=115200)
         stack.callback(handle.close)
         app.state.emulator = handle
+        app.state.truth_frame = TruthFrame()
         url = handle.url
     link = RobotLink(url, poll_hz=settings.poll_hz, crc=settings.crc,
                      transaction_timeout=timeout, profile=profile)
-    controller = RobotController(settings, link, asyncio.get_running_loop())
+    host_odometry = HostOdometry(DEFAULT_ROBOT, control_hz=control_hz,
+                            repeated_counts=repeated_counts,
+                            errors=load_error_model(profile_path))
+    controller = RobotController(settings, link, asyncio.get_running_loop(), odometry=host_odometry)
     app.state.controller = controller
     stack.callback(controller.bus.stop)  # outputs stop after the link (registered later)
     app.state.odometry_fanout = OdometryFanout()
@@ -141,6 +156,6 @@ async def _start_viser(app: FastAPI, settings: Settings, controller: RobotContro
         log.warning("p3dx_web.scene is not there: the 3D scene shows no robot")
         return
     scene: Any = RobotScene(server, show_truth=settings.demo)
-    listener = SceneListener(scene, app.state.emulator)
+    listener = SceneListener(scene, app.state.emulator, app.state.truth_frame)
     controller.bus.add_listener(listener)
     stack.callback(controller.bus.remove_listener, listener)  # before viser stops

@@ -30,6 +30,8 @@ class HostOdometry:
         self._link_up = False
         self.lost_total = 0
         """Status exchanges that drew no answer since start (the gaps count is since reset)."""
+        self.resets = 0
+        """How many times the host pose was reset (each starts a new odom frame)."""
 
     def on_config(self, robot: ConfigRobot) -> None:
         """The board accepted this geometry: it applies from the next answer."""
@@ -53,12 +55,15 @@ class HostOdometry:
             lost, self._lost = self._lost, 0
             link_up, self._link_up = self._link_up, False
             self.reckoner.feed(status, stamp, lost=lost, link_up=link_up)
-            return odometry_message(self.reckoner, status, stamp, seq)
+            message = odometry_message(self.reckoner, status, stamp, seq)
+            message["resets"] = self.resets
+            return message
 
     def reset(self, x: float = 0.0, y: float = 0.0, theta: float = 0.0) -> Pose:
         """Set the host pose and clear its covariance and gap count (the board's pose stays)."""
         with self._lock:
             self.reckoner.reset(x, y, theta)
+            self.resets += 1
             return Pose(self.reckoner.x, self.reckoner.y, self.reckoner.theta)
 
 
@@ -95,6 +100,12 @@ def odometry_message(reckoner: DeadReckoner, status: Response, stamp: float,
         "delta_ms": status.delta_millis,
         "gaps": reckoner.gaps,
     }
+
+
+def repeats_counts(physics: Any) -> bool:
+    """Whether an emulated board (its `EmulatorConfig`) repeats partial counts: the stock
+    firmware does (firmware.md item 5), a fixed one or an emulator without the model does not."""
+    return getattr(physics, "firmware", None) == "stock"
 
 
 class TruthFrame:

@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+import tomllib
+from dataclasses import fields
 from pathlib import Path
+from typing import Any
 
 from pydantic import ValidationError
 
 from emulator.robot_profile import DEMO_PROFILE_PATH, load_profile
 from protocol import Request
 
+from .reckoner import ErrorModel
 from .schemas import LedConfig, PidConfig, RobotConfig
 
-__all__ = ["DEMO_PROFILE_PATH", "ProfileError", "load_requests"]
+__all__ = ["DEMO_PROFILE_PATH", "ProfileError", "load_emulator_values", "load_error_model",
+           "load_requests"]
 
 
 class ProfileError(ValueError):
@@ -28,3 +33,38 @@ def load_requests(path: str | Path) -> list[Request]:
     except (OSError, ValueError, TypeError, ValidationError) as exc:
         raise ProfileError(f"profile {path}: {exc}") from exc
     return [robot.to_message(), pid.to_message(), led.to_message()]
+
+
+def _table(path: str | Path, name: str) -> dict[str, Any]:
+    """The optional [name] table of a TOML file ({} when absent); ProfileError if unreadable."""
+    try:
+        with open(path, "rb") as handle:
+            data = tomllib.load(handle)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ProfileError(f"profile {path}: {exc}") from exc
+    table = data.get(name, {})
+    if not isinstance(table, dict):
+        raise ProfileError(f"profile {path}: [{name}] must be a table")
+    return table
+
+
+def load_error_model(path: str | Path | None) -> ErrorModel:
+    """The odometry noise coefficients of a profile's optional [odometry] table."""
+    table = _table(path, "odometry") if path is not None else {}
+    known = {f.name for f in fields(ErrorModel)}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ProfileError(f"profile {path}: unknown [odometry] fields {', '.join(unknown)} "
+                           f"(known: {', '.join(sorted(known))})")
+    try:
+        return ErrorModel(**{k: float(v) for k, v in table.items()})
+    except (TypeError, ValueError) as exc:
+        raise ProfileError(f"profile {path}: [odometry]: {exc}") from exc
+
+
+def load_emulator_values(path: str | Path) -> dict[str, Any]:
+    """The [emulator] table of a demo profile: EmulatorConfig fields (the physical robot)."""
+    table = _table(path, "emulator")
+    if not table:
+        raise ProfileError(f"demo profile {path}: no [emulator] table")
+    return table

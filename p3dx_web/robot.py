@@ -32,8 +32,6 @@ from protocol import (
     Result,
     RunSetVelocity,
     crc_ok,
-    heading_from_orientation,
-    yaw_quaternion,
 )
 
 from . import events
@@ -41,6 +39,7 @@ from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
 from .events import EventBus
 from .link import LinkClosed, LinkEvent, RobotLink
 from .mode import STATUS_TYPES, RobotMode
+from .odometry import HostOdometry
 from .settings import Settings
 
 log = logging.getLogger(__name__)
@@ -72,7 +71,8 @@ class WireCommand:
 class RobotController:
     """Everything the routers need: requests, commands, e-stop, latest odometry, fan-out."""
 
-    def __init__(self, settings: Settings, link: RobotLink, loop: asyncio.AbstractEventLoop):
+    def __init__(self, settings: Settings, link: RobotLink, loop: asyncio.AbstractEventLoop,
+                 *, odometry: HostOdometry | None = None):
         self.settings = settings
         self.link = link
         self._loop = loop
@@ -88,6 +88,10 @@ class RobotController:
         self.config = AcceptedConfig()
         self.wire_command = WireCommand()
         self.latest_odometry: dict[str, Any] | None = None
+        self.odometry = odometry or HostOdometry(
+            DEFAULT_ROBOT, control_hz=settings.control_hz,
+            repeated_counts=settings.repeated_counts)
+        """The host's pose estimate: the one pose every output shows (`odometry.py`)."""
         self.latch_source: str | None = None
         self._latches = 0
         """Counts latches, so a release racing a newer latch does not undo it."""
@@ -196,11 +200,15 @@ class RobotController:
         if self.bus.wants(events.Exchange):
             self.bus.publish(events.Exchange(stamp, request, answer))
         if answer is None:
+            if request.type in STATUS_TYPES and self.link.mode is RobotMode.RUN:
+                self.odometry.on_lost()  # the board may have answered and restarted its counts
             return
         ok = answer.result == Result.Ok
         kind = CONFIG_KINDS.get(type(request))
         if ok and kind is not None:
             setattr(self.config, kind, request)
+            if isinstance(request, ConfigRobot):
+                self.odometry.on_config(request)
             self.bus.publish(events.ConfigAccepted(stamp, kind,  # type: ignore[arg-type]
                                                    _fields(request)))
         if isinstance(request, RunSetVelocity):
@@ -219,6 +227,7 @@ class RobotController:
     def on_state(self) -> None:
         """The link came up, went down, or the mode changed: zero, and tell the outputs."""
         if not self.link.connected or self.link.mode is not RobotMode.RUN:
+            self.odometry.on_link_up()  # the next status starts afresh (delta_millis unknown)
             with self._lock:
                 self.arbiter.clear()  # nothing resumes by itself after this
                 self.arbiter.mark_zero_pending()
@@ -251,7 +260,7 @@ class RobotController:
 
     def _on_status(self, status: Response, stamp: float) -> None:
         self._seq += 1
-        message = odometry_json(status, stamp, self._seq)
+        message = self.odometry.on_status(status, stamp, self._seq)
         command = self.wire_command
         message["command"] = {"linear": command.linear, "angular": command.angular,
                               "source": command.source}
@@ -273,20 +282,3 @@ def _consume(future: asyncio.Future[Response]) -> None:
 def consume(future: asyncio.Future[Response]) -> None:
     """Mark future as fire-and-forget: its failure is not an unhandled error."""
     future.add_done_callback(_consume)
-
-
-def odometry_json(status: Response, stamp: float, seq: int) -> dict[str, Any]:
-    """The API's odometry message (REP-103) from a status Response; quaternion from θ."""
-    theta = heading_from_orientation(status.orientation_x, status.orientation_y) + 0.0
-    qx, qy, qz, qw = yaw_quaternion(theta)
-    return {
-        "stamp": stamp,
-        "seq": seq,
-        "frame_id": "odom",
-        "child_frame_id": "base_link",
-        "pose": {"x": status.position_x, "y": status.position_y, "theta": theta,
-                 "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}},
-        "twist": {"linear": status.velocity_linear, "angular": status.velocity_angular},
-        "ticks": {"left": status.ticks_left, "right": status.ticks_right},
-        "delta_ms": status.delta_millis,
-    }

@@ -29,6 +29,8 @@ ODOMETRY_COLOURS = {"body": (40, 90, 200), "wheel": (35, 35, 35), "heading": (25
 TRUTH_COLOURS = {"body": (230, 60, 60), "wheel": (120, 30, 30), "heading": (230, 60, 60)}
 ODOMETRY_TRAIL_COLOUR = (30, 120, 255)
 TRUTH_TRAIL_COLOUR = (230, 60, 60)
+FIRMWARE_TRAIL_COLOUR = (240, 200, 40)
+"""The board's own pose estimate (off by default): what the firmware believes."""
 TRUTH_OPACITY = 0.35
 
 
@@ -99,7 +101,7 @@ class TrailView:
 class _TrackedPose:
     """One robot drawn in the scene (odometry or ground truth), with its throttling state."""
 
-    def __init__(self, frame: viser.FrameHandle, trail_view: TrailView) -> None:
+    def __init__(self, frame: viser.FrameHandle | None, trail_view: TrailView) -> None:
         self.frame = frame
         self.trail_view = trail_view
         self.pose: tuple[float, float, float] | None = None
@@ -143,6 +145,11 @@ class RobotScene:
             add_robot_model(server, "/odometry/robot", ODOMETRY_COLOURS),
             TrailView(server, "/odometry/trail", ODOMETRY_TRAIL_COLOUR, trail_factory(),
                       z=0.004, thickness=0.015))
+        self.firmware = _TrackedPose(
+            None, TrailView(server, "/firmware/trail", FIRMWARE_TRAIL_COLOUR, trail_factory(),
+                            z=0.002, thickness=0.01))
+        self._firmware_visible = False
+        self.firmware.trail_view.root.visible = False
         self.truth: _TrackedPose | None = None
         if show_truth:
             self.truth = _TrackedPose(
@@ -159,6 +166,9 @@ class RobotScene:
             self.follow_checkbox = gui.add_checkbox("Follow robot", False,
                                                     hint="Keep the camera on the robot")
             self.trail_checkbox = gui.add_checkbox("Show trail", True)
+            self.firmware_checkbox = gui.add_checkbox(
+                "Show board's estimate", False,
+                hint="The firmware's own pose (it misses slow turns), as a yellow trail")
             self.truth_checkbox = (gui.add_checkbox("Show ground truth", True,
                                                     hint="The emulator's true pose (demo only)")
                                    if self.truth is not None else None)
@@ -166,6 +176,8 @@ class RobotScene:
         self.follow_checkbox.on_update(lambda _event: self._follow_now())
         trail_box, truth_box = self.trail_checkbox, self.truth_checkbox
         trail_box.on_update(lambda _event: self.set_trail_visible(trail_box.value))
+        firmware_box = self.firmware_checkbox
+        firmware_box.on_update(lambda _event: self.set_firmware_visible(firmware_box.value))
         if truth_box is not None:
             truth_box.on_update(lambda _event: self.set_truth_visible(truth_box.value))
 
@@ -187,6 +199,10 @@ class RobotScene:
         """New odometry pose (m, m, rad); ValueError (and no change) if not finite."""
         self._update(self.odometry, x, y, theta)
 
+    def update_firmware(self, x: float, y: float, theta: float) -> None:
+        """The board's own pose estimate (drawn as a trail while its toggle is on)."""
+        self._update(self.firmware, x, y, theta)
+
     def update_truth(self, x: float, y: float, theta: float) -> None:
         """New ground-truth pose from the emulator; ignored unless built with show_truth."""
         if self.truth is None:
@@ -206,8 +222,10 @@ class RobotScene:
 
     def _send_due(self, tracked: _TrackedPose, now: float, *, force: bool) -> None:
         """Send the frame and trail if they changed and their period has passed (or forced)."""
+        if tracked.frame is None:
+            tracked.frame_dirty = False
         if tracked.frame_dirty and (force or now - tracked.frame_sent_at >= self._frame_period):
-            assert tracked.pose is not None
+            assert tracked.pose is not None and tracked.frame is not None
             x, y, theta = tracked.pose
             _, _, qz, qw = yaw_quaternion(theta)
             with self.server.atomic():
@@ -247,7 +265,7 @@ class RobotScene:
                 self._send_due(tracked, now, force=True)
 
     def clear_trail(self) -> None:
-        """Forget the odometry (and ground-truth) trail; the robots stay where they are."""
+        """Forget the odometry, board and ground-truth trails; the robots stay where they are."""
         with self._lock:
             for tracked in self._tracked():
                 tracked.trail_view.trail.clear()
@@ -260,6 +278,12 @@ class RobotScene:
             self._trail_visible = visible
             self._apply_visibility()
 
+    def set_firmware_visible(self, visible: bool) -> None:
+        """Show or hide the board's own estimate (view only)."""
+        with self._lock:
+            self._firmware_visible = visible
+            self._apply_visibility()
+
     def set_truth_visible(self, visible: bool) -> None:
         """Show or hide the ground-truth robot and its trail (view only)."""
         with self._lock:
@@ -268,12 +292,15 @@ class RobotScene:
 
     def _apply_visibility(self) -> None:
         self.odometry.trail_view.root.visible = self._trail_visible
+        self.firmware.trail_view.root.visible = self._trail_visible and self._firmware_visible
         if self.truth is not None:
-            self.truth.frame.visible = self._truth_visible
+            if self.truth.frame is not None:
+                self.truth.frame.visible = self._truth_visible
             self.truth.trail_view.root.visible = self._trail_visible and self._truth_visible
 
     def _tracked(self) -> list[_TrackedPose]:
-        return [self.odometry] if self.truth is None else [self.odometry, self.truth]
+        tracked = [self.odometry, self.firmware]
+        return tracked if self.truth is None else [*tracked, self.truth]
 
 
 def _check_finite(x: float, y: float, theta: float) -> None:

@@ -145,3 +145,14 @@ class VelocityAnswer(ResultBody):
 
     command: Command
     driving: bool = Field(description="false when a higher-priority source drives instead")
+
+
+Coordinate = Annotated[float, Field(ge=-1e6, le=1e6, allow_inf_nan=False)]
+
+
+class OdometryReset(Strict):
+    """The host pose to restart from (m, m, rad; the origin when left out)."""
+
+    x: Coordinate = 0.0
+    y: Coordinate = 0.0
+    theta: Coordinate = 0.0

@@ -28,6 +28,12 @@ class Settings(BaseSettings):
     poll_hz: float = Field(50.0, gt=0.0, le=140.0, allow_inf_nan=False)
     crc: bool = True
     profile: Path | None = None
+    demo_profile: Path | None = None
+    """With demo: a TOML whose `[emulator]` table is the emulated robot's physics."""
+    control_hz: float = Field(96e6 / 65536, gt=0.0, allow_inf_nan=False)
+    """Hz: the board's real control-loop rate (firmware.md), for the tick correction."""
+    repeated_counts: bool = True
+    """The firmware repeats each status's partial counts (stock firmware); false when fixed."""
     command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
     transaction_timeout: float = Field(0.05, gt=0.0, le=1.0, allow_inf_nan=False)
     max_linear: float = Field(0.75, gt=0.0, allow_inf_nan=False)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict
 from typing import Any
 
@@ -9,6 +10,7 @@ from fastapi import APIRouter, HTTPException, Request
 
 from .. import __version__
 from ..deps import AppSettings, Controller
+from ..odometry import Pose
 from ..schemas import LedConfig, PidConfig, RobotConfig
 
 router = APIRouter(prefix="/api", tags=["state"])
@@ -36,7 +38,8 @@ async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
 @router.get("/state")
 async def state(request: Request, controller: Controller) -> dict[str, Any]:
     """Mode, link counters (`stalled`: the board went silent), recent unsolicited frames
-    (`events`: fault pin, UART errors), latest odometry, accepted config, command, e-stop."""
+    (`events`: fault pin, UART errors), latest odometry (the host's pose; the board's as
+    `firmware`), accepted config, command, e-stop; in demo the ground truth and the drift."""
     link = controller.link
     command = controller.wire_command
     return {
@@ -56,7 +59,32 @@ async def state(request: Request, controller: Controller) -> dict[str, Any]:
         "emergency": controller.emergency_state(),
         "driver": controller.driver,
         "odometry_clients": request.app.state.odometry_fanout.clients,
+        **demo_truth(request, controller.latest_odometry),
     }
+
+
+def demo_truth(request: Request, odometry: dict[str, Any] | None) -> dict[str, Any]:
+    """In demo: the emulator's true pose in the odom frame of the last reset, and how far
+    each estimate has drifted from it (the board's in its own frame, set at power-up)."""
+    handle = getattr(request.app.state, "emulator", None)
+    frame = getattr(request.app.state, "truth_frame", None)
+    if handle is None or frame is None:
+        return {}
+    with handle.lock:
+        world = handle.emulator.ground_truth
+    truth = frame.apply(Pose(world.x, world.y, world.theta))
+    out: dict[str, Any] = {"truth": {"x": truth.x, "y": truth.y, "theta": truth.theta}}
+    if odometry is not None:
+        out["drift"] = {"host": _drift(odometry["pose"], truth),
+                        "firmware": _drift(odometry["firmware"], world)}
+    return out
+
+
+def _drift(estimate: dict[str, Any], truth: Any) -> dict[str, float]:
+    """Position (m) and heading (rad, signed, wrapped) error of an estimate."""
+    heading = math.remainder(estimate["theta"] - truth.theta, math.tau)
+    return {"position": math.hypot(estimate["x"] - truth.x, estimate["y"] - truth.y),
+            "heading": heading}
 
 
 @router.get("/odometry", responses={503: {"description": "no odometry yet"}})
