@@ -8,6 +8,7 @@ stays in every message as `"firmware"`: it misses every turn step under 0.005 ra
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 from dataclasses import dataclass
@@ -16,6 +17,8 @@ from typing import Any
 from protocol import ConfigRobot, Response, heading_from_orientation, yaw_quaternion
 
 from .reckoner import CONTROL_HZ, DeadReckoner, ErrorModel, Geometry
+
+log = logging.getLogger(__name__)
 
 
 class HostOdometry:
@@ -54,7 +57,10 @@ class HostOdometry:
         with self._lock:
             lost, self._lost = self._lost, 0
             link_up, self._link_up = self._link_up, False
-            self.reckoner.feed(status, stamp, lost=lost, link_up=link_up)
+            try:
+                self.reckoner.feed(status, stamp, lost=lost, link_up=link_up)
+            except (ArithmeticError, ValueError):  # never stop the link over one odd answer
+                log.exception("odometry: answer %s not taken", status)
             message = odometry_message(self.reckoner, status, stamp, seq)
             message["resets"] = self.resets
             return message

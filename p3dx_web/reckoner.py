@@ -193,12 +193,15 @@ class DeadReckoner:
             if since * 1000.0 - ms > 32768.0:  # u16 wrap: the stamps say how many
                 ms += 65536 * round((since * 1000.0 - ms) / 65536.0)
             period = ms / 1000.0
-            rate_left, rate_right = raw_left / (period + half), raw_right / (period + half)
-            previous = self._prev_rates if not lost else None
-            if previous is not None:
-                rate_left = 0.5 * (rate_left + previous[0])
-                rate_right = 0.5 * (rate_right + previous[1])
-            left, right = raw_left - rate_left * half, raw_right - rate_right * half
+            if half > 0.0:
+                rate_left, rate_right = raw_left / (period + half), raw_right / (period + half)
+                previous = self._prev_rates if not lost else None
+                if previous is not None:
+                    rate_left = 0.5 * (rate_left + previous[0])
+                    rate_right = 0.5 * (rate_right + previous[1])
+                left, right = raw_left - rate_left * half, raw_right - rate_right * half
+            else:
+                left, right = float(raw_left), float(raw_right)
         d_left, d_right = left * self._m_left, right * self._m_right
         b = self._baseline
         if link_up:  # the board may have reset meanwhile: its pose proves nothing

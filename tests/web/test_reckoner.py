@@ -233,3 +233,16 @@ def test_the_reckoner_is_pure_and_shares_nothing_with_the_emulator() -> None:
     loaded = set(json.loads(result.stdout))
     assert loaded - {"p3dx_web", "protocol"} <= set(sys.stdlib_module_names), loaded
     assert not loaded & {"emulator", "asyncio", "socket", "serial", "threading", "numpy"}
+
+
+def test_odd_answers_never_raise() -> None:
+    """Zero milliseconds, NaN board pose, huge ticks: the reckoner keeps going, finite."""
+    for repeated in (True, False):
+        reckoner = DeadReckoner(GEOMETRY, repeated_counts=repeated)
+        reckoner.feed(Response(delta_millis=0), 0.0)
+        reckoner.feed(Response(ticks_left=5, ticks_right=5, delta_millis=0), 0.0)
+        reckoner.feed(Response(ticks_left=5, ticks_right=7, position_x=math.nan,
+                               orientation_x=math.nan, delta_millis=0), 0.001, lost=2)
+        reckoner.feed(Response(ticks_left=2**31 - 1, ticks_right=-(2**31), delta_millis=1), 0.1)
+        assert all(math.isfinite(v) for v in (reckoner.x, reckoner.y, reckoner.theta))
+        assert all(math.isfinite(v) for v in reckoner.pose_covariance())
