@@ -21,7 +21,13 @@ from .access import AccessMiddleware, AccessPolicy
 from .deps import EXCEPTION_HANDLERS
 from .link import RobotLink
 from .odometry import HostOdometry, TruthFrame, repeats_counts
-from .profile import DEMO_PROFILE_PATH, load_emulator_values, load_error_model, load_requests
+from .profile import (
+    DEMO_PROFILE_PATH,
+    check_demo_profile,
+    load_emulator_values,
+    load_error_model,
+    load_requests,
+)
 from .robot import RobotController
 from .routers import config, control, odometry, state
 from .scene_listener import SceneListener
@@ -97,6 +103,8 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
 
         sys.setswitchinterval(min(sys.getswitchinterval(), DEMO_SWITCH_INTERVAL))
         timeout = max(timeout, DEMO_TRANSACTION_TIMEOUT)
+        if settings.demo_profile:
+            check_demo_profile(settings.demo_profile)
         physics = (EmulatorConfig.from_mapping(load_emulator_values(settings.demo_profile))
                    if settings.demo_profile else EmulatorConfig())
         control_hz = physics.control_hz  # the demo knows its board's rate exactly

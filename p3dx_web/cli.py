@@ -13,7 +13,7 @@ from pydantic import ValidationError
 
 from .access import generate_token, is_loopback_host
 from .app import create_app
-from .profile import ProfileError, load_requests
+from .profile import ProfileError, check_demo_profile, load_error_model, load_requests
 from .serving import bound_port, uvicorn_config
 from .settings import Settings
 
@@ -96,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if settings.profile is not None:
             load_requests(settings.profile)  # a bad profile stops us here, clearly
+            load_error_model(settings.profile)
+        if settings.demo_profile is not None:
+            check_demo_profile(settings.demo_profile)
         started = asyncio.run(serve(settings))
     except ProfileError as exc:
         print(f"p3dx-web: {exc}", file=sys.stderr)

@@ -15,8 +15,8 @@ from protocol import Request
 from .reckoner import ErrorModel
 from .schemas import LedConfig, PidConfig, RobotConfig
 
-__all__ = ["DEMO_PROFILE_PATH", "ProfileError", "load_emulator_values", "load_error_model",
-           "load_requests"]
+__all__ = ["DEMO_PROFILE_PATH", "ProfileError", "check_demo_profile", "load_emulator_values",
+           "load_error_model", "load_requests"]
 
 
 class ProfileError(ValueError):
@@ -68,3 +68,15 @@ def load_emulator_values(path: str | Path) -> dict[str, Any]:
     if not table:
         raise ProfileError(f"demo profile {path}: no [emulator] table")
     return table
+
+
+def check_demo_profile(path: str | Path) -> None:
+    """ProfileError unless path's [emulator] table makes a valid EmulatorConfig."""
+    from emulator import EmulatorConfig
+
+    try:
+        EmulatorConfig.from_mapping(load_emulator_values(path))
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ProfileError):
+            raise
+        raise ProfileError(f"demo profile {path}: {exc}") from exc
