@@ -33,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--poll-hz", type=float, help="status poll rate (default 50)")
     parser.add_argument("--crc", choices=["on", "off"], help="send real CRCs (default on)")
     parser.add_argument("--profile", help="TOML profile pushed when the link comes up in Config")
+    parser.add_argument("--control-hz", type=float,
+                        help="the board's control-loop rate (default 96 MHz / 65536 = 1464.8)")
     parser.add_argument("--demo-profile", help="with --demo: TOML whose [emulator] table is the "
                                                "emulated robot's physics (true geometry, ...)")
     parser.add_argument("--command-timeout", type=float, help="s a command holds (default 0.5)")

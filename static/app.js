@@ -136,6 +136,15 @@ $("mode-run").addEventListener("click", () => requestMode("run"));
 $("take-over").addEventListener("click", () => teleopSocket.send({ type: "take_over" }));
 speedSlider.addEventListener("input", () => render());
 
+/** Demo only: how far each estimate is from the emulator's ground truth. */
+function showDrift(drift) {
+  $("odometry-drift").hidden = !drift;
+  if (!drift) return;
+  const text = (d) => `${d.position.toFixed(3)} m, ${((d.heading * 180) / Math.PI).toFixed(1)}°`;
+  $("drift-host").textContent = text(drift.host);
+  $("drift-firmware").textContent = text(drift.firmware);
+}
+
 let lastRx = null;
 /** Read /api/state for link health, emergency source and mode (the WS covers the rest). */
 async function pollState() {
@@ -144,6 +153,7 @@ async function pollState() {
   const body = result.body;
   state.mode = body.mode ?? state.mode;
   state.link = body.link ?? null;
+  showDrift(body.drift);
   if (body.emergency && typeof body.emergency === "object") {
     state.emergency = Boolean(body.emergency.active);
     state.emergencySource = body.emergency.source ?? null;

@@ -43,5 +43,11 @@ export class TelemetryView {
     this.find("readout-theta").textContent = fmt((odometry.pose.theta * 180) / Math.PI, 1);
     this.find("readout-v").textContent = fmt(odometry.twist.linear, 2);
     this.find("readout-omega").textContent = fmt(odometry.twist.angular, 2);
+    const board = odometry.firmware;
+    if (board) {
+      const deg = fmt((board.theta * 180) / Math.PI, 1);
+      this.find("readout-firmware").textContent = `${fmt(board.x, 3)}, ${fmt(board.y, 3)} m, ${deg}°`;
+    }
+    this.find("readout-gaps").textContent = Number.isFinite(odometry.gaps) ? String(odometry.gaps) : "–";
   }
 }
