@@ -21,11 +21,12 @@ phase noise, zero-mean, r·T_c/√12 ticks per answer.
 
 **Lost answers.** A status exchange whose answer never arrived still restarted the board's
 counters, so its ticks are gone. The next answer's ticks cover only its own `delta_millis`;
-the missing time is the arrival-stamp interval less that. Its distance comes from the
-board's own pose change across the gap (its translation counts every control tick), less
-what this answer's ticks cover; its rotation from the turn rate either side times the
-missing time (the board's heading misses every turn step under 0.005 rad, so it cannot be
-used). Each gap is counted and inflates the covariance.
+its distance comes from the board's own pose change across the gap (its translation counts
+every control tick), less what this answer's ticks cover; its rotation from the curvature
+either side times that distance (the board's heading misses every turn step under 0.005
+rad, so it cannot be used). Nearly in place, it is the turn rate either side times the
+missing time: the arrival-stamp interval less this answer's `delta_millis` (arrival jitter
+goes straight into it). Each gap is counted and inflates the covariance.
 
 **Covariance**: per-wheel distance variance k·|d| (Siegwart's differential-drive model),
 propagated through the arc's Jacobians; z, roll and pitch are exact for a planar robot (0).
@@ -42,6 +43,8 @@ CONTROL_HZ = 96e6 / 65536
 """The firmware's real control rate: TIM6, prescaler 0, period 65535, 96 MHz (firmware.md)."""
 MAX_BRIDGE_SPEED = 2.0
 """m/s: a gap's distance from the board's pose beyond this is not believed (board reset)."""
+CURVATURE_MIN_SPEED = 0.05
+"""m/s: above this a gap's turn comes from the curvature, below it from the turn rate."""
 GAP_HEADING_FLOOR = 1e-8
 """rad²: the least a gap adds to the heading variance."""
 FIRST_ANSWER_TWIST_VARIANCE = 1.0
@@ -238,7 +241,8 @@ class DeadReckoner:
     def _bridge(self, prev: tuple[float, float, float, float], missing: float,
                 d_left: float, d_right: float, period: float,
                 bx: float, by: float, btheta: float) -> None:
-        """Move across the time no answer covered: distance from the board, turn from rates."""
+        """Move across the time no answer covered: distance from the board's pose change,
+        turn from the curvature either side (or, nearly in place, the turn rate × time)."""
         missing = max(0.0, missing)
         covered = (d_left + d_right) * 0.5
         _, px, py, ptheta = prev
@@ -247,17 +251,25 @@ class DeadReckoner:
         chord = (bx - px) * math.cos(heading) + (by - py) * math.sin(heading)
         distance = chord / _sinc(0.5 * turn)[0] - covered
         b = self._baseline
-        rate_here = (d_right - d_left) / (b * period) if period > 0.0 else 0.0
-        rate_before = self.angular
-        if not (math.isfinite(distance)
-                and abs(distance) <= MAX_BRIDGE_SPEED * (missing + period) + 0.05):
-            distance = 0.5 * (self.linear + (covered / period if period > 0 else 0.0)) * missing
-        rotation = 0.5 * (rate_here + rate_before) * missing
+        rate_here = (d_right - d_left) / (b * period) if period > 0.0 else self.angular
+        speed_here = covered / period if period > 0.0 else self.linear
+        rate, speed = 0.5 * (rate_here + self.angular), 0.5 * (speed_here + self.linear)
+        from_board = (math.isfinite(distance)
+                      and abs(distance) <= MAX_BRIDGE_SPEED * (missing + period) + 0.05)
+        if not from_board:
+            distance = speed * missing
         errors = self.errors
-        rate_sigma = errors.gap_rate_sigma + 0.5 * abs(rate_here - rate_before)
+        rate_sigma = errors.gap_rate_sigma + 0.5 * abs(rate_here - self.angular)
+        if from_board and abs(speed) >= CURVATURE_MIN_SPEED:
+            # the board's distance is exact and needs no clock: turn = curvature × distance
+            rotation = rate / speed * distance
+            duration = abs(distance / speed)
+        else:  # nearly in place: the arrival stamps are all there is
+            rotation = rate * missing
+            duration = missing
         var_wheels = (errors.k_left + errors.k_right) * 0.5 * abs(distance)
         self._step(distance, rotation, var_wheels * 0.5 + errors.gap_distance_sigma ** 2,
-                   2.0 * var_wheels / (b * b) + (rate_sigma * missing) ** 2 + GAP_HEADING_FLOOR,
+                   2.0 * var_wheels / (b * b) + (rate_sigma * duration) ** 2 + GAP_HEADING_FLOOR,
                    0.0)
 
     def _step(self, d: float, turn: float, var_d: float, var_turn: float,

@@ -71,12 +71,15 @@ def run_mode(client: TestClient) -> None:
     wait_for(lambda: controller.latest_odometry is not None, what="odometry in Run")
 
 
-def drive(client: TestClient, linear: float, angular: float, seconds: float) -> None:
-    """Hold a velocity (renewed well inside the command timeout), then stop and settle."""
+def drive(client: TestClient, linear: float, angular: float, seconds: float,
+          *, lossy: bool = False) -> None:
+    """Hold a velocity (renewed well inside the command timeout), then stop and settle.
+
+    lossy: a 504 (that command's answer was lost on the way back) is expected now and then."""
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         answer = client.post("/api/velocity", json={"linear": linear, "angular": angular})
-        assert answer.status_code == 200, answer.text
+        assert answer.status_code in ((200, 504) if lossy else (200,)), answer.text
         time.sleep(0.1)
     client.post("/api/velocity", json={"linear": 0.0, "angular": 0.0})
     settle(client)
@@ -129,7 +132,7 @@ def test_lost_answers_counted_bridged_and_inflating_covariance(board: EmulatorHa
         run_mode(client)
         with board.lock:  # about 2 % of the board's answers arrive with a bad CRC
             board.to_host.corrupt_rate = 0.02 / 41
-        drive(client, 0.3, 0.3, 10.0)
+        drive(client, 0.3, 0.3, 10.0, lossy=True)
         with board.lock:
             board.to_host.corrupt_rate = 0.0
         settle(client)
@@ -141,7 +144,7 @@ def test_lost_answers_counted_bridged_and_inflating_covariance(board: EmulatorHa
         error = abs(final["pose"]["theta_unwrapped"] - truth(board)[2])
         print(f"lost {lost} answers in {len(collector.messages)}, gaps {final['gaps']}, "
               f"heading error {error:.4f} rad")
-        assert error < 0.03  # measured: below 0.01 rad over a 3 rad arc
+        assert error < 0.015  # measured: at most 0.003 rad over this 3 rad arc in 6 runs
         messages = collector.messages
         yaw = [m["pose"]["covariance"][35] for m in messages]
         steps = [(b["gaps"] > a["gaps"], yaw_b - yaw_a)

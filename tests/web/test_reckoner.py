@@ -123,14 +123,15 @@ def test_repeated_counts_are_corrected() -> None:
         assert abs(reckoner.x / (true * TICK) - 1) < 0.05 * over
 
 
-def test_lost_answers_are_bridged_and_counted() -> None:
+@pytest.mark.parametrize("v", [0.3, 0.0], ids=["arc", "spin"])
+def test_lost_answers_are_bridged_and_counted(v: float) -> None:
     board, reckoner = fresh()
     naive = DeadReckoner(GEOMETRY)  # told nothing of the losses: the lost ticks are gone
     naive.feed(Response(), 0.0)
     covariance = []
     rng = random.Random(3)
     lost = dropped = 0
-    for answer, stamp in board.run(0.3 - 0.3 * B / 2, 0.3 + 0.3 * B / 2, 20.0):
+    for answer, stamp in board.run(v - 0.3 * B / 2, v + 0.3 * B / 2, 20.0):
         if rng.random() < 0.05:
             lost, dropped = lost + 1, dropped + 1
             continue
