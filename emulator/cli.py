@@ -47,7 +47,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--true-baseline", type=float, metavar="M")
     parser.add_argument("--true-wheel-circumference-left", type=float, metavar="M")
     parser.add_argument("--true-wheel-circumference-right", type=float, metavar="M")
-    parser.add_argument("--control-hz", type=float)
+    parser.add_argument("--control-hz", type=float,
+                        help="control-loop rate (default: the board's 96 MHz / 65536 = 1464.84)")
+    parser.add_argument("--firmware", choices=("stock", "fixed"), default="stock",
+                        help="stock: upstream 1d7d1ae as it runs, bugs included (default); "
+                             "fixed: the bugs in firmware.md's 'What the code really does' fixed")
     parser.add_argument("--slip-noise", type=float)
     return parser
 
@@ -65,14 +69,18 @@ def _profile_values(path: str) -> dict[str, Any]:
         "baseline": "true_baseline",
         "wheel_circumference_left": "true_wheel_circumference_left",
         "wheel_circumference_right": "true_wheel_circumference_right",
-        "ticks_per_revolution_left": "true_ticks_per_revolution",
     }
-    return {mapping[key]: value for key, value in robot.items() if key in mapping}
+    values = {mapping[key]: value for key, value in robot.items() if key in mapping}
+    if isinstance(robot.get("ticks_per_revolution_right"), int):
+        # the right encoder counts ×4 on either firmware: four edges per line
+        values["encoder_lines_per_revolution"] = round(robot["ticks_per_revolution_right"] / 4)
+    return values
 
 
 def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
     """The EmulatorConfig the flags describe (flags override the profile)."""
     values: dict[str, Any] = _profile_values(args.profile) if args.profile else {}
+    values["firmware"] = args.firmware
     for name in ("true_baseline", "true_wheel_circumference_left",
                  "true_wheel_circumference_right", "control_hz", "slip_noise", "seed"):
         if getattr(args, name) is not None:

@@ -38,40 +38,50 @@ class Pid:
         self.previous_error = 0.0
 
     def update(self, error: float) -> int:
-        """One step in float32, as on the board; returns the clamped integer output."""
+        """One step; returns the clamped integer output.
+
+        In float64 rather than the board's float32: the int cast and the clamp hide the
+        difference, and the loop runs 1465 times a second.
+        """
         g = self.gains
-        e = F32(error)
-        integral = F32(self.integral) + e
-        with np.errstate(all="ignore"):  # inf or NaN gains overflow exactly as the FPU does
-            output = (
-                F32(g.proportional) * e
-                + F32(g.integral) * integral
-                + F32(g.derivative) * (e - F32(self.previous_error))
-            )
-        self.integral = float(integral - e)  # the firmware's "anti-windup": the sum never grows
-        self.previous_error = float(e)
-        return to_pwm(float(output))
+        e = float(error)
+        integral = self.integral + e
+        output = (
+            g.proportional * e + g.integral * integral + g.derivative * (e - self.previous_error)
+        )
+        self.integral = integral - e  # the firmware's "anti-windup": the sum never grows
+        self.previous_error = e
+        return to_pwm(output)
 
 
 class Odometry:
-    """The pose as a 3×3 float32 homogeneous matrix, post-multiplied by each tick's step."""
+    """The pose as a 3×3 float32 homogeneous matrix, post-multiplied by each tick's step.
 
-    def __init__(self) -> None:
+    The pose fields the status reports are all zero until the first tick (firmware.md,
+    item 8) unless `identity_at_power_up` (the fixed firmware).
+    """
+
+    def __init__(self, identity_at_power_up: bool = False) -> None:
         self.matrix = np.eye(3, dtype=F32)
+        self.updated = identity_at_power_up
 
     def update(self, d_left: np.float32, d_right: np.float32, baseline: np.float32) -> None:
         """Rotate about the instantaneous centre of rotation (or translate when nearly straight)."""
+        self.updated = True
+        m = self.matrix
         theta = F32((d_right - d_left) / baseline)
         if abs(theta) < STRAIGHT_THRESHOLD:
             d = F32((d_left + d_right) / F32(2.0))
-            step = np.array([[1, 0, d], [0, 1, 0], [0, 0, 1]], dtype=F32)
-        else:
-            radius = F32(d_right / theta - baseline / F32(2.0))
-            c, s = np.cos(theta), np.sin(theta)
-            step = np.array(
-                [[c, -s, radius * s], [s, c, radius * (F32(1.0) - c)], [0, 0, 1]], dtype=F32
-            )
-        self.matrix = self.matrix @ step
+            # matrix @ [[1, 0, d], [0, 1, 0], [0, 0, 1]]: only the last column changes
+            m[0, 2] = m[0, 0] * d + m[0, 2]
+            m[1, 2] = m[1, 0] * d + m[1, 2]
+            return
+        radius = F32(d_right / theta - baseline / F32(2.0))
+        c, s = np.cos(theta), np.sin(theta)
+        step = np.array(
+            [[c, -s, radius * s], [s, c, radius * (F32(1.0) - c)], [0, 0, 1]], dtype=F32
+        )
+        self.matrix = m @ step
 
     @property
     def x(self) -> float:
@@ -85,7 +95,9 @@ class Odometry:
 
     @property
     def orientation(self) -> tuple[float, float]:
-        """Elements [0][0] and [0][1]: (cos θ, −sin θ)."""
+        """Elements [0][0] and [0][1]: (cos θ, −sin θ); (0, 0) before the first tick."""
+        if not self.updated:
+            return 0.0, 0.0
         return float(self.matrix[0, 0]), float(self.matrix[0, 1])
 
     @property

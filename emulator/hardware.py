@@ -1,4 +1,6 @@
-"""The FMW layer: the board's peripherals (motors, encoders, LED, buzzer, ADC, UART, watchdog)."""
+"""The FMW layer: the board's peripherals (motors, encoders, LED, buzzer, ADC, UART, watchdog).
+
+Each start/init returns False where the HAL refuses because the peripheral already runs."""
 
 from __future__ import annotations
 
@@ -19,10 +21,13 @@ class Motor:
         self._wheel = wheel
         self.enabled = False
 
-    def enable(self) -> None:
-        """Start the PWM channel, stopped."""
+    def enable(self) -> bool:
+        """`HAL_TIM_PWM_Start`, then stopped; False (HAL busy, nothing changes) if it runs."""
+        if self.enabled:
+            return False
         self.enabled = True
         self.stop()
+        return True
 
     def disable(self) -> None:
         """Stop and switch off the PWM channel."""
@@ -30,12 +35,12 @@ class Motor:
         self.enabled = False
 
     def set_speed(self, duty: int) -> None:
-        """Sign is the direction, |duty| clamped to the PWM period; ignored while disabled."""
+        """Sign is the direction, |duty| clamped to the PWM period; no drive while disabled."""
         if self.enabled:
             self._body.duty[self._wheel] = max(-PWM_PERIOD, min(PWM_PERIOD, int(duty)))
 
     def stop(self) -> None:
-        """Compare value 0: no drive."""
+        """Compare value 0: no drive (until the next `set_speed`)."""
         self._body.duty[self._wheel] = 0
 
     @property
@@ -45,32 +50,43 @@ class Motor:
 
 
 class Encoder:
-    """A quadrature timer counting a wheel's ticks; `get_count` is the count since `reset`."""
+    """A quadrature timer counting a wheel's edges (×2 or ×4 per line); a count since `reset`."""
 
-    def __init__(self, body: RobotBody, wheel: int) -> None:
+    def __init__(self, body: RobotBody, wheel: int, edges_per_line: int) -> None:
         self._body = body
         self._wheel = wheel
+        self.edges_per_line = edges_per_line
         self._base = 0
+        self._frozen = 0
+        self._offset = 0
         self.running = False
 
-    def start(self) -> None:
-        """Start counting from zero."""
+    def _counter(self) -> int:
+        """The timer's counter: it follows the wheel only while started."""
+        if self.running:
+            return self._body.encoder_count(self._wheel, self.edges_per_line) - self._offset
+        return self._frozen
+
+    def start(self) -> bool:
+        """`HAL_TIM_Encoder_Start`; False (HAL busy: channels already started) if it runs."""
+        if self.running:
+            return False
+        self._offset = self._body.encoder_count(self._wheel, self.edges_per_line) - self._frozen
         self.running = True
-        self.reset()
+        return True
 
     def stop(self) -> None:
-        """Stop counting."""
+        """Stop counting; the count stays where it is."""
+        self._frozen = self._counter()
         self.running = False
 
     def reset(self) -> None:
         """Zero the count."""
-        self._base = self._body.encoder_count(self._wheel)
+        self._base = self._counter()
 
     def get_count(self) -> int:
-        """Ticks since the last reset (0 while stopped)."""
-        if not self.running:
-            return 0
-        return self._body.encoder_count(self._wheel) - self._base
+        """Ticks since the last reset (frozen while stopped)."""
+        return self._counter() - self._base
 
 
 class BatterySensor:
@@ -86,31 +102,44 @@ class BatterySensor:
 
 
 class Led:
-    """The battery LED: three states (red, orange, green) with hysteresis; "off" when stopped."""
+    """The battery LED: a three-state machine (red, orange, green) behind a PWM channel.
+
+    The state survives init and de-init (only a reset puts it back to red); the LED is
+    dark while its PWM is stopped.
+    """
 
     def __init__(self) -> None:
-        self.state = "off"
+        self.machine = "red"
+        self.on = False
 
-    def start(self) -> None:
-        """Switch on, starting at red until the first readings move it up."""
-        self.state = "red"
+    @property
+    def state(self) -> str:
+        """What a person sees: "off" while the PWM is stopped, else the machine's state."""
+        return self.machine if self.on else "off"
+
+    def start(self) -> bool:
+        """`HAL_TIM_PWM_Start`; False (HAL busy) if it runs already."""
+        if self.on:
+            return False
+        self.on = True
+        return True
 
     def stop(self) -> None:
-        """Switch off."""
-        self.state = "off"
+        """`HAL_TIM_PWM_Stop`."""
+        self.on = False
 
     def update(self, volts: float, red: float, orange: float, hysteresis: float) -> None:
         """One transition at most per update, as in firmware.md's Battery LED."""
-        if self.state == "red":
+        if self.machine == "red":
             if volts > red + hysteresis:
-                self.state = "orange"
-        elif self.state == "orange":
+                self.machine = "orange"
+        elif self.machine == "orange":
             if volts <= red - hysteresis:
-                self.state = "red"
+                self.machine = "red"
             elif volts >= orange + hysteresis:
-                self.state = "green"
-        elif self.state == "green" and volts < orange - hysteresis:
-            self.state = "orange"
+                self.machine = "green"
+        elif self.machine == "green" and volts < orange - hysteresis:
+            self.machine = "orange"
 
 
 class Buzzer:
@@ -125,58 +154,105 @@ class Buzzer:
 
 
 class MessageExchange:
-    """UART3 with DMA: blind 41-byte receive windows, no marker, no resynchronisation."""
+    """UART3 with DMA: blind 41-byte receive windows, no marker, answers sent blocking.
 
-    def __init__(self) -> None:
+    The answer goes out inside the receive-complete interrupt (one frame time on the
+    line) and the receive is re-armed only after it. Meanwhile the UART holds one byte,
+    which then starts the next window; a second byte overruns (it and the held one are
+    lost, and the re-arm reports `Error_UART_Overrun`). Times are integer nanoseconds.
+    """
+
+    def __init__(self, baud: int | None) -> None:
         self._window = bytearray()
+        self.frame_ns = 0
+        self.set_baud(baud)
+        self.busy_until_ns = 0
+        """When the answer being sent is out; until then the receive is not armed."""
+        self.transmitting = False
+        """An answer went out and the receive is not re-armed yet."""
+        self.held: int | None = None
+        self.overrun = False
+        self.overruns = 0
+
+    def set_baud(self, baud: int | None) -> None:
+        """The line rate: an answer takes 41 × 10 / baud s (None: no time at all)."""
+        self.frame_ns = round(FRAME_SIZE * 10 * 1_000_000_000 / baud) if baud else 0
 
     @property
     def pending(self) -> int:
         """Bytes received towards the current window."""
         return len(self._window)
 
-    def receive(self, data: bytes) -> list[bytes]:
-        """Take bytes in; return each completed 41-byte window, whatever it contains."""
+    def busy(self, now_ns: int) -> bool:
+        """True while an answer is on its way out (the receive is not armed)."""
+        return self.transmitting and now_ns < self.busy_until_ns
+
+    def receive(self, data: bytes) -> bytes | None:
+        """Take at most the bytes that complete the window; the window if it did."""
         self._window += data
-        windows = []
-        while len(self._window) >= FRAME_SIZE:
-            windows.append(bytes(self._window[:FRAME_SIZE]))
-            del self._window[:FRAME_SIZE]
-        return windows
+        if len(self._window) < FRAME_SIZE:
+            return None
+        window = bytes(self._window)
+        self._window.clear()
+        return window
+
+    def hold(self, data: bytes) -> None:
+        """Bytes arriving while the receive is not armed: one is held, more overrun."""
+        for byte in data:
+            if self.held is None and not self.overrun:
+                self.held = byte
+            else:
+                self.overrun = True
+
+    def rearm(self) -> bool:
+        """The answer is out: re-arm the DMA; True if an overrun is pending (held byte lost)."""
+        self.transmitting = False
+        if self.overrun:
+            self.overrun = False
+            self.held = None
+            self.overruns += 1
+            return True
+        if self.held is not None:
+            self._window.append(self.held)
+            self.held = None
+        return False
 
     def abort_receive(self) -> None:
         """Drop the partial window (after a UART error) and restart the DMA."""
         self._window.clear()
 
-    def transmit(self, message: Message) -> bytes:
-        """The frame to send, always with a real CRC."""
+    def transmit(self, message: Message, now_ns: int) -> bytes:
+        """The frame to send, always with a real CRC; the line is busy for one frame time."""
+        self.busy_until_ns = max(now_ns, self.busy_until_ns) + self.frame_ns
+        self.transmitting = True
         return encode(message, crc=True)
 
 
 class EmergencyTimer:
-    """The watchdog: remembers the last received frame; checked by a 1 Hz timer."""
+    """The watchdog: remembers the last complete window; checked by the 0.889 Hz TIM7."""
 
     def __init__(self, timeout_ms: int) -> None:
         self.timeout_ms = timeout_ms
         self.last_frame_ms = 0
 
     def kick(self, now_ms: int) -> None:
-        """A frame arrived (any frame, even one with a bad CRC)."""
+        """A complete 41-byte window arrived (even one with a bad CRC)."""
         self.last_frame_ms = now_ms
 
     def expired(self, now_ms: int) -> bool:
-        """More than timeout_ms since the last frame."""
-        return now_ms - self.last_frame_ms > self.timeout_ms
+        """More than timeout_ms since the last frame (uint32 arithmetic)."""
+        return (now_ms - self.last_frame_ms) % 2**32 > self.timeout_ms
 
 
 class Hardware:
     """Every peripheral, initialised together from one body, like `fmw_init(&FMW_InitInfo)`."""
 
-    def __init__(self, body: RobotBody, watchdog_ms: int) -> None:
+    def __init__(self, body: RobotBody, watchdog_ms: int, baud: int | None,
+                 edges_per_line: tuple[int, int] = (2, 4)) -> None:
         self.motors = (Motor(body, 0), Motor(body, 1))
-        self.encoders = (Encoder(body, 0), Encoder(body, 1))
+        self.encoders = (Encoder(body, 0, edges_per_line[0]), Encoder(body, 1, edges_per_line[1]))
         self.battery = BatterySensor(body)
         self.led = Led()
         self.buzzer = Buzzer()
-        self.uart = MessageExchange()
+        self.uart = MessageExchange(baud)
         self.watchdog = EmergencyTimer(watchdog_ms)

@@ -21,7 +21,15 @@ class Pose:
     theta: float
 
 
-def wheel_step(speed: float, duty: int, supply_ratio: float, config: EmulatorConfig,
+def drive_step(drive: float, duty: int, config: EmulatorConfig, dt: float) -> float:
+    """The winding current (as an effective duty) following the PWM duty with its L/R lag."""
+    tau = config.motor_electrical_time_constant
+    if tau <= 0.0:
+        return float(duty)
+    return duty + (drive - duty) * math.exp(-dt / tau)
+
+
+def wheel_step(speed: float, duty: float, supply_ratio: float, config: EmulatorConfig,
                dt: float) -> tuple[float, float]:
     """First-order motor with a torque (acceleration) limit: (speed after dt, distance rolled)."""
     target = config.top_speed * supply_ratio * duty / PWM_PERIOD
@@ -71,9 +79,11 @@ class RobotBody:
         self.wheel_speed = [0.0, 0.0]
         """Wheel surface speed (m/s), left and right."""
         self.encoder_position = [0.0, 0.0]
-        """True wheel rotation in encoder ticks (float; the encoder sees its floor)."""
+        """True wheel rotation in encoder lines (quadrature cycles, float)."""
         self.duty = [0, 0]
         """Signed PWM the motor driver applies right now (0 when stopped or disabled)."""
+        self.drive = [0.0, 0.0]
+        """The duty the winding current follows (lagging `duty` by the electrical time constant)."""
         self.charge = 1.0
         self._rng = random.Random(config.seed)
 
@@ -104,16 +114,17 @@ class RobotBody:
         circumferences = (cfg.true_wheel_circumference_left, cfg.true_wheel_circumference_right)
         ground = [0.0, 0.0]
         for i in (0, 1):
-            speed, rolled = wheel_step(
-                self.wheel_speed[i], self.duty[i], ratio, cfg, dt
-            )
+            self.drive[i] = drive_step(self.drive[i], self.duty[i], cfg, dt)
+            speed, rolled = wheel_step(self.wheel_speed[i], self.drive[i], ratio, cfg, dt)
             self.wheel_speed[i] = speed
-            self.encoder_position[i] += rolled / circumferences[i] * cfg.true_ticks_per_revolution
+            self.encoder_position[i] += (
+                rolled / circumferences[i] * cfg.encoder_lines_per_revolution
+            )
             slip = 1.0 + cfg.slip_noise * self._rng.gauss(0.0, 1.0) if cfg.slip_noise else 1.0
             ground[i] = rolled * slip
         self.pose = body_step(self.pose, ground[0], ground[1], cfg.true_baseline)
         self.charge = battery_step(self.charge, self.load, cfg, dt)
 
-    def encoder_count(self, wheel: int) -> int:
-        """The quantised encoder count of a wheel (ticks since power-up)."""
-        return math.floor(self.encoder_position[wheel])
+    def encoder_count(self, wheel: int, edges_per_line: int = 4) -> int:
+        """Edges a quadrature decoder counting edges_per_line (2 or 4) has seen since power-up."""
+        return math.floor(self.encoder_position[wheel] * edges_per_line)

@@ -10,7 +10,8 @@ from typing import Any
 from protocol import ConfigLed, ConfigPid, ConfigRobot, PidConstants
 
 DEMO_PROFILE_PATH = Path(__file__).with_name("profiles") / "demo.toml"
-"""Gains that move the emulated robot (0.3 m/s tracks within about 5 %), true geometry."""
+"""Gains that move the emulated robot on the stock firmware at 1465 Hz (0.1-0.6 m/s track within
+about 1 %), true geometry, ticks per revolution for the ×2 left and ×4 right encoders."""
 
 
 @dataclass(frozen=True)

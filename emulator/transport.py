@@ -60,9 +60,12 @@ class EmulatorHandle:
     """The emulator running in real time on its own thread; a context manager.
 
     Hold `lock` to read or poke `emulator` from another thread (`replug(reset=True)`
-    puts a new Emulator there). Byte timing with `baud`: each byte takes 10/baud s; a
-    window is handled when its last byte has arrived, and the answer leaves at line rate
-    after that. Virtual time is origin + (monotonic now − monotonic start): no drift.
+    puts a new Emulator there; `power_cycle()` resets the board's firmware in place).
+    Byte timing with `baud`: each byte takes 10/baud s; a window is handled when its last
+    byte has arrived, and the answer leaves at line rate after that; the board's UART is
+    set to the same rate, so a byte that arrives while an answer is still going out is
+    held or overruns as on the board (unpaced: answers take no time, nothing overruns).
+    Virtual time is origin + (monotonic now − monotonic start): no drift.
     A pty comes back from `replug` at the same /dev/pts/N once the host has closed the
     dead one (else at a new N; pass `link=` for a path that never changes).
     """
@@ -74,7 +77,9 @@ class EmulatorHandle:
         self.emulator = emulator
         self.lock = threading.Lock()
         self._endpoint = endpoint
+        self._baud = baud
         self._byte_s = 10.0 / baud if baud else 0.0
+        emulator.set_line(baud)
         self.to_board = ByteFaults(_check_rate("drop_rate", drop_rate),
                                    _check_rate("corrupt_rate", corrupt_rate),
                                    random.Random(f"{seed}:host->board"))
@@ -114,6 +119,12 @@ class EmulatorHandle:
         """The cable comes back; reset=True: the board powered up afresh, in Config."""
         self._call(lambda: self._do_replug(reset))
 
+    def power_cycle(self) -> None:
+        """Reset the board (its reset button): firmware back to power-up, in Config, HAL tick
+        from 0; the robot stays where it is and the port stays open. Thread-safe; this is
+        what the server's demo mode calls (its `app.state.emulator` is this handle)."""
+        self._call(self._do_power_cycle)
+
     def close(self) -> None:
         """Stop the thread and close the port; idempotent."""
         if self._thread.is_alive():
@@ -149,10 +160,17 @@ class EmulatorHandle:
             self._rx.clear()
             self._tx.clear()
 
+    def _do_power_cycle(self) -> None:
+        self._pump(time.monotonic())
+        with self.lock:
+            self.emulator.power_cycle()
+            self.emulator.set_line(self._baud)
+
     def _do_replug(self, reset: bool) -> None:
         if reset:
             with self.lock:
                 self.emulator = Emulator(self.emulator.config)
+                self.emulator.set_line(self._baud)
                 self._origin_wall = time.monotonic()
                 self._origin_virtual = 0.0
         if not self._plugged:
@@ -205,6 +223,9 @@ class EmulatorHandle:
             due = min(due, self._rx[completing][0])
         if self._tx:
             due = min(due, self._tx[0][0])
+        free_at = self.emulator.line_free_at
+        if free_at > self.emulator.now:  # an overrun's type-0 frame may be due then
+            due = min(due, self._origin_wall + (free_at - self._origin_virtual))
         return max(0.0, due - now)
 
     def _receive(self, data: bytes, now: float) -> None:

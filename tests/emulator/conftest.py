@@ -6,6 +6,7 @@ import itertools
 import math
 import socket
 import threading
+import time
 from collections.abc import Iterator
 
 import pytest
@@ -15,6 +16,7 @@ from emulator import Emulator, EmulatorConfig, Mode, load_profile
 from emulator.transport import EmulatorHandle, serve_pty, serve_tcp
 from protocol import (
     FRAME_SIZE,
+    ConfigRobot,
     Message,
     ModeChangeRun,
     Response,
@@ -25,6 +27,7 @@ from protocol import (
     frame_crc,
 )
 
+LINE_BAUD = 115200
 READ_TIMEOUT_S = 5.0
 """Generous: only a broken emulator ever waits this long."""
 
@@ -45,6 +48,10 @@ class Board:
         assert isinstance(response, Response)
         return response
 
+    def wait(self, seconds: float) -> None:
+        """Let the board run for seconds (virtual or real)."""
+        time.sleep(seconds)
+
     def ok(self, *messages: Message) -> None:
         """Send each message and require Result.Ok."""
         for message in messages:
@@ -61,15 +68,39 @@ class Board:
 
 
 class VirtualBoard(Board):
-    """The pure model: answers come back from feed() at once."""
+    """The pure model: bytes arrive at once, then the host waits until the answers are out."""
 
     def __init__(self, emulator: Emulator) -> None:
         self.emulator = emulator
 
+    def wait(self, seconds: float) -> None:
+        self.emulator.advance(seconds)
+
     def send(self, data: bytes, answers: int) -> list[bytes]:
-        frames = self.check(self.emulator.feed(data))
+        frames = self.check(exchange(self.emulator, data))
         assert len(frames) == answers
         return frames
+
+
+def exchange(emulator: Emulator, data: bytes) -> bytes:
+    """Feed bytes, then wait (virtual time) until everything the board sends is out."""
+    return emulator.feed(data) + emulator.settle()
+
+
+def send(emulator: Emulator, message: Message) -> Response:
+    """One request, one answer, in virtual time (the host waits for the whole answer)."""
+    response = decode(exchange(emulator, encode(message)))
+    assert isinstance(response, Response)
+    return response
+
+
+def feed_paced(emulator: Emulator, data: bytes, baud: int = 115200) -> bytes:
+    """Bytes written back to back at line rate: each arrives 10/baud s after the previous."""
+    out = bytearray()
+    for byte in data:
+        out += emulator.advance(10 / baud)
+        out += emulator.feed(bytes((byte,)))
+    return bytes(out)
 
 
 class WireBoard(Board):
@@ -142,14 +173,15 @@ def snapshot(emulator: Emulator) -> tuple[object, ...]:
         tuple(pid.gains for pid in fw.pids),
         fw.state.control_running,
         tuple(m.enabled for m in emulator.hardware.motors),
+        tuple(e.running for e in emulator.hardware.encoders),
     )
 
 
-def drive_config(emulator: Emulator | None = None) -> Emulator:
-    """Configure a virtual board with the demo profile and put it in Run."""
+def drive_config(emulator: Emulator | None = None, robot: ConfigRobot | None = None) -> Emulator:
+    """Configure a virtual board with the demo profile (or another geometry) and put it in Run."""
     board = VirtualBoard(emulator or Emulator())
     profile = load_profile()
-    board.ok(profile.robot, profile.pid, profile.led, ModeChangeRun())
+    board.ok(robot or profile.robot, profile.pid, profile.led, ModeChangeRun())
     assert board.emulator.mode is Mode.RUN
     return board.emulator
 
@@ -170,12 +202,13 @@ def emulator() -> Emulator:
 
 @pytest.fixture(params=["virtual", "pty", "tcp"])
 def board(request: pytest.FixtureRequest) -> Iterator[Board]:
-    """The same board reached three ways: feed() in virtual time, a real pty, a real socket."""
+    """The same board reached three ways: feed() in virtual time, a real pty, a real socket
+    (both paced at 115200 baud, so a byte sent during an answer is held or overruns)."""
     if request.param == "virtual":
         yield VirtualBoard(Emulator(EmulatorConfig(seed=1)))
         return
     serve = serve_pty if request.param == "pty" else serve_tcp
-    with serve(emulator=Emulator(EmulatorConfig(seed=1))) as handle:
+    with serve(emulator=Emulator(EmulatorConfig(seed=1)), baud=LINE_BAUD) as handle:
         wire = WireBoard(handle) if request.param == "pty" else SocketBoard(handle)
         try:
             yield wire

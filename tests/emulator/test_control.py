@@ -20,31 +20,33 @@ from protocol import (
     Result,
     RunGetStatus,
     RunSetVelocity,
-    decode,
-    encode,
     heading_from_orientation,
 )
-from protocol.messages import Message
 
-from .conftest import drive_config, heading_turned
+from .conftest import drive_config, heading_turned, send
 
 POLL_S = 0.1
+SLOW_LOOP = EmulatorConfig(control_hz=100.0)
+"""For tests about something else than the loop rate: 100 Hz, so 0.005 rad per tick is a turn."""
 
 
-def send(emulator: Emulator, message: Message) -> Response:
-    """One request, one answer, in virtual time."""
-    response = decode(emulator.feed(encode(message)))
-    assert isinstance(response, Response)
-    return response
-
-
-def drive(emulator: Emulator, seconds: float) -> list[Response]:
-    """Advance in POLL_S steps, polling status each step (the watchdog stays fed)."""
+def drive(emulator: Emulator, seconds: float, poll: float = POLL_S) -> list[Response]:
+    """Poll status every `poll` s of virtual time for seconds (the watchdog stays fed)."""
     statuses = []
-    for _ in range(round(seconds / POLL_S)):
-        assert emulator.advance(POLL_S) == b""
+    due = emulator.now
+    for _ in range(round(seconds / poll)):
+        due += poll
+        assert emulator.advance(max(0.0, due - emulator.now)) == b""
         statuses.append(send(emulator, RunGetStatus()))
     return statuses
+
+
+def true_speed(emulator: Emulator, seconds: float) -> float:
+    """Mean true forward speed (m/s) over seconds of driving, polled at 10 Hz."""
+    start = emulator.ground_truth.x
+    began = emulator.now
+    drive(emulator, seconds)
+    return (emulator.ground_truth.x - start) / (emulator.now - began)
 
 
 def test_straight_drive_odometry_within_10_percent_of_ground_truth() -> None:
@@ -57,13 +59,29 @@ def test_straight_drive_odometry_within_10_percent_of_ground_truth() -> None:
     assert abs(odometry.y) < 0.01 and abs(truth.y) < 0.01
 
 
-def test_demo_gains_track_the_command_within_8_percent() -> None:
+@pytest.mark.parametrize("speed", [0.1, 0.3, 0.6])
+def test_demo_gains_track_the_command_within_3_percent_at_the_real_loop_rate(
+    speed: float,
+) -> None:
+    """1465 Hz with millisecond-quantised wheel speeds: the demo gains still hold the command."""
     emulator = drive_config()
-    send(emulator, RunSetVelocity(0.3, 0.0))
-    statuses = drive(emulator, 2.0)
-    settled = [s.velocity_linear for s in statuses[-10:]]
-    assert sum(settled) / len(settled) == pytest.approx(0.3, rel=0.08)
+    assert emulator.config.control_hz == pytest.approx(1464.84375)
+    send(emulator, RunSetVelocity(speed, 0.0))
+    drive(emulator, 1.0)
+    assert true_speed(emulator, 2.0) == pytest.approx(speed, rel=0.03)
     assert all(abs(d) <= 3840 for d in emulator.duty)
+
+
+def test_demo_gains_turn_on_the_spot_at_the_commanded_rate() -> None:
+    emulator = drive_config()
+    send(emulator, RunSetVelocity(0.0, 1.5))
+    drive(emulator, 1.0)
+    truth = [emulator.ground_truth.theta]
+    began = emulator.now
+    for _ in range(20):
+        drive(emulator, POLL_S)
+        truth.append(emulator.ground_truth.theta)
+    assert heading_turned(truth) / (emulator.now - began) == pytest.approx(1.5, rel=0.05)
 
 
 def test_reaches_commanded_speed_within_a_few_hundred_ms() -> None:
@@ -73,30 +91,99 @@ def test_reaches_commanded_speed_within_a_few_hundred_ms() -> None:
     assert emulator.wheel_speeds[0] == pytest.approx(0.3, rel=0.1)
 
 
-def test_status_ticks_and_millis_count_since_previous_status() -> None:
+def test_wheel_speed_is_distance_over_whole_elapsed_milliseconds() -> None:
+    """firmware.md item 3: about a third of the ticks see no millisecond pass and read 0; the
+    rest divide one tick's distance (0.68 ms of driving) by 1 ms."""
     emulator = drive_config()
     send(emulator, RunSetVelocity(0.3, 0.0))
+    drive(emulator, 1.0)
+    readings = []
+    for _ in range(3000):
+        emulator.advance(1 / emulator.config.control_hz)
+        readings.append(emulator.firmware.state.speeds[0])
+    zeros = sum(1 for r in readings if r == 0.0) / len(readings)
+    assert zeros == pytest.approx(1 - 65536 / 96000, abs=0.02)
+    nonzero = [r for r in readings if r != 0.0]
+    mean = sum(nonzero) / len(nonzero)
+    assert mean == pytest.approx(emulator.wheel_speeds[0] * 65536 / 96000, rel=0.05)
+
+
+def test_status_millis_count_since_previous_status_and_first_from_reset() -> None:
+    """delta_millis is HAL ms between statuses; the first after power-up counts from reset (6)."""
+    emulator = Emulator()
+    emulator.advance(5.0)
+    send(emulator, ModeChangeRun())
+    emulator.advance(1.2)
+    first = send(emulator, RunGetStatus())
+    assert first.delta_millis == pytest.approx(6200, abs=10)  # from reset, not from Run
     statuses = drive(emulator, 1.0)
-    assert all(s.delta_millis == 100 for s in statuses)
-    total_ticks = sum(s.ticks_left for s in statuses)
-    cfg = emulator.config
-    expected = emulator.body.encoder_position[0]
-    assert total_ticks == pytest.approx(expected, abs=2)
-    assert total_ticks / cfg.true_ticks_per_revolution * cfg.true_wheel_circumference_left == (
-        pytest.approx(emulator.ground_truth.x, rel=0.01)
-    )
+    assert statuses[0].delta_millis in (103, 104)  # 100 ms after the previous answer was out
+    assert all(s.delta_millis in (99, 100, 101) for s in statuses[1:])
+
+
+def test_first_delta_millis_survives_mode_changes_and_wraps_at_16_bits() -> None:
+    emulator = Emulator(SLOW_LOOP)
+    emulator.advance(70.0)
+    send(emulator, ModeChangeRun())
+    send(emulator, EmergencyBegin())
+    send(emulator, EmergencyEnd())
+    hal_ms = round(emulator.uptime * 1000, 6) // 1
+    assert send(emulator, RunGetStatus()).delta_millis == hal_ms % 65536
+
+
+def counted(emulator: Emulator, polls: int, poll: float) -> tuple[int, int, int]:
+    """Poll polls + 1 statuses; (sum of ticks_left of the last polls, true left count between
+    the first and the last, sum of the encoder's partial count at each status but the last)."""
+    encoder = emulator.hardware.encoders[0]
+    records, ticks = [], []
+    due = emulator.now
+    for _ in range(polls + 1):
+        due += poll
+        emulator.advance(due - emulator.now)
+        records.append((emulator.body.encoder_count(0, encoder.edges_per_line),
+                        encoder.get_count()))
+        ticks.append(send(emulator, RunGetStatus()).ticks_left)
+    true = records[-1][0] - records[0][0]
+    return sum(ticks[1:]), true, sum(partial for _, partial in records[:-1])
+
+
+def test_status_ticks_repeat_the_partial_count_since_the_last_control_tick() -> None:
+    """firmware.md item 5: each status adds the encoder's count since the last tick without
+    clearing it, and the next tick counts it again: the statuses over-count by those."""
+    emulator = drive_config()
+    send(emulator, RunSetVelocity(0.3, 0.0))
+    drive(emulator, 1.0)
+    total, true, partials = counted(emulator, 200, poll=0.02)
+    assert partials > 0
+    assert total == true + partials
+    # ≈ poll rate / (2 × control rate) of the distance: 50 / 2930 = 1.7 %
+    assert (total - true) / true == pytest.approx(50 / (2 * 1464.84), rel=0.35)
+
+
+def test_status_ticks_on_the_fixed_firmware_add_up_to_the_true_count() -> None:
+    emulator = drive_config(Emulator(EmulatorConfig(firmware="fixed")))
+    send(emulator, RunSetVelocity(0.3, 0.0))
+    drive(emulator, 1.0)
+    total, true, partials = counted(emulator, 100, poll=0.02)
+    assert partials > 0
+    assert total == true
+
+
+def test_board_pose_is_unaffected_by_the_repeated_ticks() -> None:
+    emulator = drive_config()
+    send(emulator, RunSetVelocity(0.3, 0.0))
+    drive(emulator, 3.0, poll=0.02)
+    assert emulator.odometry.x == pytest.approx(emulator.ground_truth.x, rel=0.005)
 
 
 def test_baseline_5_percent_off_drifts_heading_by_about_5_percent_in_a_turn() -> None:
     """Configured baseline 5 % larger than the true one: odometry turns 1/1.05 as far."""
-    emulator = Emulator(EmulatorConfig(true_baseline=0.33))
-    drive_config(emulator)
+    emulator = Emulator(SLOW_LOOP)
     robot = load_profile().robot
-    send(emulator, ModeChangeConfig())
     wrong = ConfigRobot(0.33 * 1.05, robot.wheel_circumference_left,
-                        robot.wheel_circumference_right, 19150, 19150)
-    assert send(emulator, wrong).result == Result.Ok
-    send(emulator, ModeChangeRun())
+                        robot.wheel_circumference_right, robot.ticks_per_revolution_left,
+                        robot.ticks_per_revolution_right)
+    drive_config(emulator, robot=wrong)
     send(emulator, RunSetVelocity(0.0, 1.5))
     truth, odo = [0.0], [0.0]
     while heading_turned(truth) < math.tau:
@@ -108,32 +195,63 @@ def test_baseline_5_percent_off_drifts_heading_by_about_5_percent_in_a_turn() ->
 
 
 def test_orientation_sign_left_turn_gives_negative_orientation_y() -> None:
-    emulator = drive_config()
+    emulator = drive_config(Emulator(SLOW_LOOP))
     send(emulator, RunSetVelocity(0.2, 1.0))
     status = drive(emulator, 0.5)[-1]
     assert emulator.ground_truth.theta > 0.2  # CCW, a left turn
     assert status.orientation_y < 0  # −sin θ
     theta = heading_from_orientation(status.orientation_x, status.orientation_y)
-    assert theta == pytest.approx(emulator.odometry.theta, abs=1e-6)
+    assert theta == pytest.approx(emulator.odometry.theta, abs=0.015)  # one tick later
     assert theta == pytest.approx(emulator.ground_truth.theta, abs=0.05)
     assert status.velocity_angular > 0
     assert status.position_y > 0  # it curved to the left
 
 
-def test_slow_turn_below_straight_threshold_never_rotates_odometry() -> None:
-    """|θ_step| < 0.005 rad per tick is a translation: 0.3 rad/s at 100 Hz is 0.003 rad."""
+def test_turns_below_7_rad_per_s_never_rotate_the_boards_heading() -> None:
+    """|θ_step| < 0.005 rad per tick is a translation: at 1465 Hz that is any turn slower
+    than about 7.3 rad/s (3 rad/s is 0.002 rad per tick), firmware.md item 3."""
     emulator = drive_config()
-    send(emulator, RunSetVelocity(0.0, 0.3))
-    drive(emulator, 2.0)
-    assert emulator.ground_truth.theta > 0.4
+    send(emulator, RunSetVelocity(0.0, 3.0))
+    drive(emulator, 1.0)
+    assert emulator.ground_truth.theta > 0.4 or emulator.ground_truth.theta < -0.4
     assert emulator.odometry.theta == 0.0
 
 
-def test_setpoints_survive_config_and_drive_again_after_mode_change_run() -> None:
+def test_run_to_config_leaves_the_wheels_dead_until_a_power_cycle() -> None:
+    """firmware.md item 1: Error_Hal, still Run; SetVelocity answers Ok while nothing moves and
+    the counts stay frozen; Emergency_Begin/End do not bring the motors back; a reset does."""
     emulator = drive_config()
+    send(emulator, RunSetVelocity(0.3, 0.0))
+    drive(emulator, 1.0)
+    assert send(emulator, ModeChangeConfig()).result == Result.Error_Hal
+    assert emulator.mode is Mode.RUN
+    emulator.advance(1.0)
+    assert emulator.wheel_speeds[0] < 0.01
+    stopped_at = emulator.ground_truth.x
+    for command in (RunSetVelocity(0.5, 0.0), EmergencyBegin(), EmergencyEnd(),
+                    RunSetVelocity(0.5, 0.0)):
+        assert send(emulator, command).result == Result.Ok
+    statuses = drive(emulator, 1.0)
+    assert emulator.mode is Mode.RUN
+    assert all(s.result == Result.Ok and s.ticks_left == s.ticks_right == 0 for s in statuses)
+    assert len({(s.position_x, s.orientation_x) for s in statuses}) == 1  # pose frozen
+    assert emulator.ground_truth.x == pytest.approx(stopped_at, abs=1e-4)
+    assert emulator.duty == (0, 0)
+    emulator.power_cycle()
+    assert emulator.mode is Mode.CONFIG
+    assert emulator.ground_truth.x == pytest.approx(stopped_at, abs=1e-4)  # it stays there
+    drive_config(emulator)
+    send(emulator, RunSetVelocity(0.3, 0.0))
+    drive(emulator, 1.0)
+    assert emulator.wheel_speeds[0] > 0.2
+
+
+def test_fixed_firmware_setpoints_survive_config_and_drive_again_after_mode_change_run() -> None:
+    emulator = drive_config(Emulator(EmulatorConfig(firmware="fixed")))
     send(emulator, RunSetVelocity(0.3, 0.0))
     kept = emulator.setpoints
     assert send(emulator, ModeChangeConfig()).result == Result.Ok
+    assert emulator.mode is Mode.CONFIG
     assert emulator.setpoints == kept
     emulator.advance(1.0)
     assert emulator.wheel_speeds[0] < 0.01  # motors stopped in Config
@@ -201,8 +319,9 @@ def test_pid_derivative_acts_on_the_change_of_error_per_tick() -> None:
 
 def test_a_minute_of_driving_runs_in_virtual_time() -> None:
     """Virtual time: the whole minute is simulated (the speed itself is measured in bench)."""
-    emulator = drive_config()
+    emulator = drive_config(Emulator(SLOW_LOOP))
+    start = emulator.now
     send(emulator, RunSetVelocity(0.3, 0.5))
     drive(emulator, 60.0)
-    assert emulator.now == pytest.approx(60.0, abs=1e-9)
+    assert emulator.now == pytest.approx(start + 60.0, abs=0.01)
     assert emulator.mode is Mode.RUN

@@ -6,12 +6,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from emulator import Emulator, Mode
+from emulator import Emulator, EmulatorConfig, Mode
 from protocol import (
     CRC_SKIP,
     FRAME_SIZE,
     EmergencyBegin,
     EmergencyEnd,
+    MessageType,
     ModeChangeRun,
     Result,
     RunGetStatus,
@@ -20,7 +21,7 @@ from protocol import (
     encode,
 )
 
-from .conftest import Board, answer, raw_frame, snapshot
+from .conftest import Board, answer, exchange, raw_frame, snapshot
 
 CRC_ERROR = Result.Error_UART_Crc
 
@@ -73,17 +74,31 @@ def test_every_answer_has_a_real_crc(board: Board) -> None:
     assert int.from_bytes(frame[1:5], "little") != CRC_SKIP
 
 
-def test_a_lost_byte_misaligns_until_a_filler_realigns(board: Board) -> None:
-    """protocol.md, "Misalignment": no answer, then CRC errors, then one filler fixes it."""
+def test_a_lost_byte_draws_no_answer_then_heals_after_crc_and_overrun(board: Board) -> None:
+    """protocol.md, "Misalignment": off by 40, the next frame's 40 leftover bytes arrive while
+    the board answers Error_UART_Crc: they overrun, and the type-0 frame re-arms aligned."""
     board.ok(ModeChangeRun())
     status = encode(RunGetStatus())
     short = status[:20] + status[21:]  # one byte lost on the way
-    # 40 + 41 + 41 bytes = two windows and 40 left over: the first request got no answer
-    answers = board.send(short + status + status, 2)
-    assert [answer(a).result for a in answers] == [CRC_ERROR, CRC_ERROR]
-    assert board.emulator.pending_bytes == 40
-    assert [answer(a).result for a in board.send(status, 1)] == [CRC_ERROR]  # still misaligned
-    (filler_answer,) = board.send(b"\x00", 1)  # the filler completes the window
+    assert board.send(short, 0) == []  # the window is one byte short: no answer
+    crc, overrun = (answer(a) for a in board.send(status, 2))
+    assert crc.result == CRC_ERROR and crc.type == MessageType.Response
+    assert overrun.result == Result.Error_UART_Overrun and overrun.type == MessageType.None_
+    assert board.request(RunGetStatus()).result == Result.Ok  # aligned again by itself
+
+
+def test_one_extra_byte_misaligns_until_fillers_realign(board: Board) -> None:
+    """Off by one byte: the leftover byte is held during the answer and starts the next
+    window, so every frame draws Error_UART_Crc until fillers complete a window."""
+    board.ok(ModeChangeRun())
+    status = encode(RunGetStatus())
+    assert board.send(b"\xaa", 0) == []
+    for _ in range(3):
+        assert [answer(a).result for a in board.send(status, 1)] == [CRC_ERROR]
+    for _ in range(FRAME_SIZE - 2):  # the held byte is in the window: 40 fillers complete it
+        assert board.send(b"\x00", 0) == []
+        board.wait(0.002)
+    (filler_answer,) = board.send(b"\x00", 1)  # waits for the whole answer
     assert answer(filler_answer).result == CRC_ERROR
     assert board.request(RunGetStatus()).result == Result.Ok  # aligned again
 
@@ -96,16 +111,42 @@ def test_fillers_needed_are_at_most_40(emulator: Emulator, extra: int) -> None:
     fillers = FRAME_SIZE - extra
     outputs = [emulator.feed(b"\x00") for _ in range(fillers)]
     assert [len(o) for o in outputs] == [0] * (fillers - 1) + [FRAME_SIZE]
-    assert answer(emulator.feed(encode(ModeChangeRun()))).result == Result.Ok
+    emulator.settle()  # the completing filler's whole answer, before anything else
+    assert answer(exchange(emulator, encode(ModeChangeRun()))).result == Result.Ok
 
 
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.binary(min_size=0, max_size=100), max_size=12))
-def test_every_window_gets_exactly_one_answer(chunks: list[bytes]) -> None:
-    """Whatever the bytes and however they are split, each 41 bytes draw one valid answer."""
-    emulator = Emulator()
+def test_on_an_instant_line_every_window_gets_exactly_one_answer(chunks: list[bytes]) -> None:
+    """With answers taking no time, whatever the bytes and however they are split, each 41
+    bytes draw one valid answer."""
+    emulator = Emulator(EmulatorConfig(baud=None))
     out = b"".join(emulator.feed(chunk) for chunk in chunks)
     total = sum(len(c) for c in chunks)
     assert len(out) == (total // FRAME_SIZE) * FRAME_SIZE
     assert all(crc_ok(out[i : i + FRAME_SIZE]) for i in range(0, len(out), FRAME_SIZE))
     assert len(emulator.received) == total // FRAME_SIZE
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.binary(min_size=0, max_size=100),
+                          st.floats(min_value=0.0, max_value=0.01)), max_size=12))
+def test_on_the_real_line_every_window_and_every_overrun_gets_one_answer(
+    chunks: list[tuple[bytes, float]],
+) -> None:
+    """At 115200 baud, bytes at any times: one Response per window taken in, one type-0
+    Overrun per overrun, every answer a valid frame; nothing else."""
+    emulator = Emulator()
+    out = bytearray()
+    for data, pause in chunks:
+        out += emulator.advance(pause)
+        out += emulator.feed(data)
+    out += emulator.settle()
+    frames = [bytes(out[i : i + FRAME_SIZE]) for i in range(0, len(out), FRAME_SIZE)]
+    assert len(out) % FRAME_SIZE == 0 and all(crc_ok(f) for f in frames)
+    responses = [f for f in frames if f[0] == MessageType.Response]
+    overruns = [f for f in frames if f[0] == MessageType.None_]
+    assert len(responses) + len(overruns) == len(frames)
+    assert len(responses) == len(emulator.received)
+    assert len(overruns) == emulator.hardware.uart.overruns
+    assert all(f[39] == Result.Error_UART_Overrun for f in overruns)

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from emulator import Mode
+from emulator import Emulator, Mode
 from protocol import (
     ConfigLed,
     ConfigPid,
@@ -22,7 +22,7 @@ from protocol import (
     RunSetVelocity,
 )
 
-from .conftest import Board, raw_frame, snapshot
+from .conftest import Board, VirtualBoard, raw_frame, snapshot
 
 GAINS = ConfigPid(PidConstants(1, 2, 3), PidConstants(4, 5, 6), PidConstants(7, 8, 9))
 ROBOT = ConfigRobot(0.35, 0.61, 0.62, 19000, 19100)
@@ -144,9 +144,10 @@ def test_unknown_types_not_recognized(board: Board, mode: Mode, type_id: int) ->
 def test_run_set_velocity_sets_wheel_setpoints_and_answers_status(board: Board) -> None:
     board.ok(ROBOT)
     enter(board, Mode.RUN)
+    board.wait(0.01)  # a few control ticks: the pose matrix is filled in (item 8)
     response = board.request(RunSetVelocity(0.5, 1.0))
     assert response.result == Result.Ok
-    assert response.orientation_x == 1.0  # a full status: the pose matrix is filled in
+    assert response.orientation_x == 1.0  # a full status
     left, right = board.emulator.setpoints
     assert left == pytest.approx(0.5 - 0.35 / 2, rel=1e-6)
     assert right == pytest.approx(0.5 + 0.35 / 2, rel=1e-6)
@@ -155,20 +156,27 @@ def test_run_set_velocity_sets_wheel_setpoints_and_answers_status(board: Board) 
 
 def test_run_get_status_answers_ok_status(board: Board) -> None:
     enter(board, Mode.RUN)
+    board.wait(0.01)
     response = board.request(RunGetStatus())
     assert response.result == Result.Ok
     assert (response.orientation_x, response.orientation_y) == (1.0, 0.0)
 
 
-def test_run_mode_change_config_stops_everything(board: Board) -> None:
+def test_run_mode_change_config_fails_with_error_hal_leaving_run_with_motors_off(
+    board: Board,
+) -> None:
+    """firmware.md item 1: the LED de-init's inverted check; encoders and motors already off."""
     enter(board, Mode.RUN)
-    assert board.request(ModeChangeConfig()).result == Result.Ok
+    assert board.request(ModeChangeConfig()).result == Result.Error_Hal
     emu = board.emulator
-    assert emu.mode is Mode.CONFIG
-    assert not emu.firmware.state.control_running
+    assert emu.mode is Mode.RUN
+    assert emu.firmware.state.control_running  # TIM6 is never stopped
     assert not any(m.enabled for m in emu.hardware.motors)
     assert not any(e.running for e in emu.hardware.encoders)
     assert emu.led_state == "off"
+    assert board.request(ModeChangeConfig()).result == Result.Error_Hal  # every time
+    assert board.request(ROBOT).result == NOT_AVAILABLE  # still Run: no configuring
+    assert board.request(RunGetStatus()).result == Result.Ok
 
 
 def test_run_emergency_begin_remembers_run(board: Board) -> None:
@@ -213,9 +221,12 @@ def test_emergency_unknown_types_not_available(board: Board, type_id: int) -> No
     assert board.emulator.mode is Mode.EMERGENCY
 
 
-def test_emergency_entered_twice_changes_nothing(board: Board) -> None:
+def test_emergency_entered_twice_changes_nothing(emulator: Emulator) -> None:
+    board = VirtualBoard(emulator)
     enter(board, Mode.EMERGENCY)
-    board.emulator.press_user_button()  # a second entry, by the button
-    assert board.emulator.firmware.state.previous_mode is Mode.RUN
+    emulator.advance(1.0)
+    emulator.press_user_button()  # a second entry, by the button
+    emulator.advance(1.0)
+    assert emulator.firmware.state.previous_mode is Mode.RUN
     assert board.request(EmergencyEnd()).result == Result.Ok
-    assert board.emulator.mode is Mode.RUN
+    assert emulator.mode is Mode.RUN
