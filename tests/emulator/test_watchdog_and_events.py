@@ -172,6 +172,10 @@ def test_long_press_in_run_enters_config_driving_on_with_no_watchdog() -> None:
     assert send(emulator, EmergencyBegin()).result == Result.Ok
     emulator.advance(1.0)
     assert emulator.wheel_speeds == pytest.approx((0.0, 0.0), abs=1e-3)
+    # Emergency_End goes back to Config and restarts the motors: the loop never stopped
+    assert send(emulator, EmergencyEnd()).result == Result.Ok
+    emulator.advance(1.0)
+    assert emulator.mode is Mode.CONFIG and emulator.wheel_speeds[0] > 0.2
 
 
 def test_fixed_firmware_long_press_outside_emergency_does_nothing() -> None:
