@@ -33,11 +33,12 @@ def emulator_config(**values: Any) -> EmulatorConfig:
 
 
 def settings_for(board: EmulatorHandle, **values: Any) -> Settings:
-    """Server settings whose tick correction matches the emulated firmware."""
+    """Server settings whose tick correction matches the emulated firmware (and, as in the
+    demo, a longer wait for answers: the emulator shares this process's GIL)."""
     config = board.emulator.config
     known = set(Settings.model_fields)
     return server_settings(board, control_hz=config.control_hz,
-                           repeated_counts=repeats_counts(config),
+                           repeated_counts=repeats_counts(config), transaction_timeout=0.2,
                            **{k: v for k, v in values.items() if k in known})
 
 
@@ -200,12 +201,14 @@ def test_config_robot_applies_from_the_next_answer_and_a_refused_one_not() -> No
     try:
         with running_client(settings_for(handle, **FIXED)) as client:
             controller = controller_of(client)
+            robot = client.get("/api/config/robot").json()  # the demo profile's, for stock
+            x4 = {**robot, "ticks_per_revolution_left": 76600}  # a fixed board counts ×4 both
+            assert client.put("/api/config/robot", json=x4).status_code == 200
             run_mode(client)
             drive(client, 0.3, 0.0, 1.0)
-            robot = client.get("/api/config/robot").json()
-            doubled = {**robot,
-                       "wheel_circumference_left": 2 * robot["wheel_circumference_left"],
-                       "wheel_circumference_right": 2 * robot["wheel_circumference_right"]}
+            doubled = {**x4,
+                       "wheel_circumference_left": 2 * x4["wheel_circumference_left"],
+                       "wheel_circumference_right": 2 * x4["wheel_circumference_right"]}
             refused = client.put("/api/config/robot", json=doubled)  # in Run: NotAvailable
             assert refused.status_code == 409
             x0, truth0 = controller.latest_odometry["pose"]["x"], truth(handle)[0]
