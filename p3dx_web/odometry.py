@@ -1,9 +1,10 @@
 """`HostOdometry`: the server's one pose, a `DeadReckoner` fed from the link, as API messages.
 
-The link thread calls `on_status`, `on_lost` (a status exchange drew no answer) and
-`on_link_up`; the controller calls `on_config` for every accepted Config_Robot; the API
-calls `reset`. A lock keeps a reset from landing inside an update. The board's own pose
-stays in every message as `"firmware"`: it misses every turn step under 0.005 rad.
+The link thread calls `on_status`, `on_lost` (a status exchange drew no answer, or the link
+went down or stalled), `on_link_up` (the board went through Config) and `on_config` (an
+accepted Config_Robot); the API calls `reset`. A lock keeps a reset from landing inside an
+update. The board's own pose stays in every message as `"firmware"`: it misses every turn
+step under 0.005 rad.
 """
 
 from __future__ import annotations
@@ -41,14 +42,17 @@ class HostOdometry:
         with self._lock:
             self.reckoner.set_geometry(Geometry.of(robot))
 
-    def on_lost(self) -> None:
-        """A status exchange in Run drew no (good) answer: the board may have reset its counts."""
+    def on_lost(self, *, exchange: bool = True) -> None:
+        """A status exchange in Run drew no (good) answer, or (exchange=False) the link went
+        down or stalled: the board may have restarted its counts; bridge to the next answer."""
         with self._lock:
             self._lost += 1
-            self.lost_total += 1
+            if exchange:
+                self.lost_total += 1
 
     def on_link_up(self) -> None:
-        """The link (re)opened or re-learnt the mode: the next answer starts afresh."""
+        """The board went through Config (ModeChange_Run restarts its counts): the next
+        answer's ticks count as they are, its `delta_millis` is not believed."""
         with self._lock:
             self._link_up = True
 

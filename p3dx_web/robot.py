@@ -227,7 +227,7 @@ class RobotController:
     def on_state(self) -> None:
         """The link came up, went down, or the mode changed: zero, and tell the outputs."""
         if not self.link.connected or self.link.mode is not RobotMode.RUN:
-            self.odometry.on_link_up()  # the next status starts afresh (delta_millis unknown)
+            self._odometry_continuity(self.mode)
             with self._lock:
                 self.arbiter.clear()  # nothing resumes by itself after this
                 self.arbiter.mark_zero_pending()
@@ -242,6 +242,15 @@ class RobotController:
             previous, self._seen_mode = self._seen_mode, mode
             self.bus.publish(events.ModeChanged(stamp, mode.value, previous.value))
         self.bus.publish(events.StateChanged(stamp))
+
+    def _odometry_continuity(self, mode: RobotMode) -> None:
+        """What the next status answer continues from, by what the server lost sight of."""
+        if mode is RobotMode.CONFIG:
+            self.odometry.on_link_up()  # ModeChange_Run restarts the counts; ms are unknown
+        elif mode is RobotMode.UNKNOWN:
+            # down or stalled: answers may be gone; the board's pose bridges them (a board
+            # that was reset meanwhile goes through Config, and on_link_up wins)
+            self.odometry.on_lost(exchange=False)
 
     def on_unsolicited(self, event: LinkEvent) -> None:
         """The firmware stopped the motors (fault pin) or saw a UART error: hold zero."""

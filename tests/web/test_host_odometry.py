@@ -126,7 +126,10 @@ def test_slow_turn_host_heading_within_two_percent(board: EmulatorHandle, linear
 
 
 def test_lost_answers_counted_bridged_and_inflating_covariance(board: EmulatorHandle) -> None:
-    with running_client(settings_for(board)) as client:
+    # A 504 delays the test's next renewal; a longer command timeout keeps the robot on its
+    # arc instead of stopping and starting again right at the gap (the reckoner bridges a gap
+    # with the curvature either side, which a start or stop inside it would change).
+    with running_client(settings_for(board, command_timeout=2.0)) as client:
         controller = controller_of(client)
         collector = Collector()
         controller.bus.add_listener(collector)
@@ -142,17 +145,19 @@ def test_lost_answers_counted_bridged_and_inflating_covariance(board: EmulatorHa
         lost = controller.odometry.lost_total
         assert lost >= 3, "the fault injection lost too few answers to say anything"
         assert 1 <= final["gaps"] <= lost
-        error = abs(final["pose"]["theta_unwrapped"] - truth(board)[2])
+        error = abs(math.remainder(final["pose"]["theta_unwrapped"] - truth(board)[2], math.tau))
+        stats = controller.link.stats
         print(f"lost {lost} answers in {len(collector.messages)}, gaps {final['gaps']}, "
-              f"heading error {error:.4f} rad")
-        assert error < 0.015  # measured: at most 0.003 rad over this 3 rad arc in 6 runs
+              f"heading error {error:.4f} rad, stalls {stats.stalls}, timeouts {stats.timeouts}")
+        assert error < 0.015  # measured: 0.0002-0.006 rad over this 3 rad arc (13 runs)
         messages = collector.messages
         yaw = [m["pose"]["covariance"][35] for m in messages]
         steps = [(b["gaps"] > a["gaps"], yaw_b - yaw_a)
                  for a, b, yaw_a, yaw_b in zip(messages, messages[1:], yaw, yaw[1:], strict=False)]
         across = [grow for gap, grow in steps if gap]
         normal = [grow for gap, grow in steps if not gap]
-        assert across and min(across) > 0 and min(across) > np.median(normal)
+        assert across and min(across) > 0, "every gap inflates the heading variance"
+        assert np.mean(across) > 2 * np.mean(normal), "by more than a step without a gap"
         assert min(normal) >= 0, "the heading variance never shrinks between resets"
 
 
