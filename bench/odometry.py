@@ -95,7 +95,7 @@ def _answers(board: Emulator, course: list[Segment], seed: int
         while board.now < end:
             board.advance(POLL + rng.uniform(-POLL_JITTER, POLL_JITTER))
             answer = decode(board.feed(encode(RunSetVelocity(linear, angular)))[:41])
-            assert isinstance(answer, Response)
+            assert isinstance(answer, Response) and answer.result == 0, answer
             yield answer, board.now + FRAME_TIME
 
 
@@ -105,7 +105,9 @@ def run_course(course: list[Segment], config: EmulatorConfig, seed: int = 1
     profile = load_profile(DEMO_PROFILE_PATH)
     board = Emulator(config)
     for request in (profile.robot, profile.pid, profile.led, ModeChangeRun()):
-        board.feed(encode(request))
+        answer = decode(board.feed(encode(request))[:41])
+        assert isinstance(answer, Response) and answer.result == 0, (request, answer)
+        board.advance(0.01)  # the board takes nothing in while it answers
     reckoner = DeadReckoner(Geometry.of(profile.robot), control_hz=config.control_hz,
                             repeated_counts=repeats_counts(config))
     board_track, host_track = Track(), Track()
