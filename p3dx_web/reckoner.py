@@ -124,16 +124,16 @@ class DeadReckoner:
         self._half_period = 0.5 / control_hz if repeated_counts else 0.0
         """T_c/2, or 0 for a firmware that does not repeat its partial counts."""
         self.errors = errors or ErrorModel()
+        self._k_left, self._k_right = self.errors.k_left, self.errors.k_right
         self._pending: Geometry | None = None
         self._use(geometry)
         self.answers = 0
-        self._prev: tuple[float, float, float, float] | None = None
-        """Previous answer: arrival stamp, board x, y, θ."""
+        self._prev: tuple[float, float, float, float, float] | None = None
+        """Previous answer: arrival stamp, board x, y, cos θ, sin θ."""
         self._prev_rates: tuple[float, float] | None = None
         """Corrected tick rates (left, right) of the previous interval, if contiguous."""
         self.linear = self.angular = 0.0
-        self.twist_variance = (0.0, 0.0, 0.0)
-        """Var(v), Var(ω), Cov(v, ω) of the last interval's velocity."""
+        self._twist_inputs: tuple[float, float, float, float, float] | None = None
         self.reset()
 
     # ---- configuration and reset ----
@@ -178,8 +178,8 @@ class DeadReckoner:
             self._pending = None
         prev = self._prev
         bx, by = answer.position_x, answer.position_y
-        btheta = math.atan2(-answer.orientation_y, answer.orientation_x)
-        self._prev = (stamp, bx, by, btheta)
+        bc, bs = answer.orientation_x, -answer.orientation_y
+        self._prev = (stamp, bx, by, bc, bs)
         self.answers += 1
         if prev is None:  # the origin is defined here: earlier ticks are not ours
             self._set_firmware_twist(answer)
@@ -212,9 +212,10 @@ class DeadReckoner:
             self._step(0.0, 0.0, self.errors.gap_distance_sigma ** 2, GAP_HEADING_FLOOR, 0.0)
         elif lost:
             self.gaps += 1
-            self._bridge(prev, since - period, d_left, d_right, period, bx, by, btheta)
-        var_left = self.errors.k_left * abs(d_left)
-        var_right = self.errors.k_right * abs(d_right)
+            self._bridge(prev, since - period, d_left, d_right, period,
+                         bx, by, math.atan2(bs, bc))
+        var_left = self._k_left * abs(d_left)
+        var_right = self._k_right * abs(d_right)
         self._step((d_left + d_right) * 0.5, (d_right - d_left) / b,
                    (var_left + var_right) * 0.25, (var_left + var_right) / (b * b),
                    (var_right - var_left) / (2.0 * b))
@@ -222,30 +223,37 @@ class DeadReckoner:
             self._prev_rates = (left / period, right / period)
             self.linear = (d_left + d_right) * 0.5 / period
             self.angular = (d_right - d_left) / (b * period)
-            quant_left = (1.0 / 6.0 + (left / period * 2.0 * half) ** 2 / 12.0) * self._m_left ** 2
-            quant_right = (1.0 / 6.0 + (right / period * 2.0 * half) ** 2 / 12.0
-                           ) * self._m_right ** 2
-            wl, wr = var_left + quant_left, var_right + quant_right
-            p2 = period * period
-            self.twist_variance = ((wl + wr) * 0.25 / p2, (wl + wr) / (b * b * p2),
-                                   (wr - wl) / (2.0 * b * p2))
+            self._twist_inputs = (var_left, var_right, left, right, period)
         else:
             self._set_firmware_twist(answer)
 
     def _set_firmware_twist(self, answer: Response) -> None:
         self.linear, self.angular = answer.velocity_linear, answer.velocity_angular
         self._prev_rates = None
-        v = FIRST_ANSWER_TWIST_VARIANCE
-        self.twist_variance = (v, v, 0.0)
+        self._twist_inputs = None
 
-    def _bridge(self, prev: tuple[float, float, float, float], missing: float,
+    @property
+    def twist_variance(self) -> tuple[float, float, float]:
+        """Var(v), Var(ω), Cov(v, ω) of the last interval's velocity (wheel noise, tick
+        quantisation, the repeated-count correction's phase noise)."""
+        if self._twist_inputs is None:
+            return (FIRST_ANSWER_TWIST_VARIANCE, FIRST_ANSWER_TWIST_VARIANCE, 0.0)
+        var_left, var_right, left, right, period = self._twist_inputs
+        full = 2.0 * self._half_period  # T_c: the partial count is r·τ, τ uniform on [0, T_c)
+        wl = var_left + (1.0 / 6.0 + (left / period * full) ** 2 / 12.0) * self._m_left ** 2
+        wr = var_right + (1.0 / 6.0 + (right / period * full) ** 2 / 12.0) * self._m_right ** 2
+        b, p2 = self._baseline, period * period
+        return ((wl + wr) * 0.25 / p2, (wl + wr) / (b * b * p2), (wr - wl) / (2.0 * b * p2))
+
+    def _bridge(self, prev: tuple[float, float, float, float, float], missing: float,
                 d_left: float, d_right: float, period: float,
                 bx: float, by: float, btheta: float) -> None:
         """Move across the time no answer covered: distance from the board's pose change,
         turn from the curvature either side (or, nearly in place, the turn rate × time)."""
         missing = max(0.0, missing)
         covered = (d_left + d_right) * 0.5
-        _, px, py, ptheta = prev
+        _, px, py, pc, ps = prev
+        ptheta = math.atan2(ps, pc)
         turn = wrap_angle(btheta - ptheta)
         heading = ptheta + 0.5 * turn
         chord = (bx - px) * math.cos(heading) + (by - py) * math.sin(heading)

@@ -1,0 +1,30 @@
+"""The page's odometry card: the board's own pose, the gap count and (demo) each drift."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from playwright.sync_api import Page
+
+from tests.browser.browser_support import Server, wait_until
+
+pytestmark = pytest.mark.browser
+DRIFT = re.compile(r"^\d+\.\d{3} m, -?\d+\.\d°$")
+
+
+def test_readout_shows_the_board_pose_gaps_and_drift(driving: Page, server: Server) -> None:
+    driving.keyboard.down("KeyA")  # turn in place: the board's heading misses it
+    wait_until(lambda: abs(server.pose()[2]) > 0.3, what="the server's heading turning")
+    driving.keyboard.up("KeyA")
+    wait_until(server.is_stopped, what="zero after releasing A")
+    board = driving.get_by_test_id("readout-firmware")
+    wait_until(lambda: board.inner_text().endswith("°"), what="the board's pose on the page")
+    assert driving.get_by_test_id("readout-gaps").inner_text().isdigit()
+    drift = driving.get_by_test_id("odometry-drift")
+    wait_until(drift.is_visible, what="the demo's drift line")
+    host = driving.get_by_test_id("drift-host").inner_text()
+    firmware = driving.get_by_test_id("drift-firmware").inner_text()
+    assert DRIFT.match(host) and DRIFT.match(firmware), (host, firmware)
+    state = server.state()
+    assert abs(state["drift"]["host"]["heading"]) < abs(state["drift"]["firmware"]["heading"])
