@@ -17,11 +17,13 @@ STRAIGHT_THRESHOLD = F32(0.005)
 
 def to_pwm(value: float) -> int:
     """Cast to int the way the Cortex-M7 does (NaN → 0, saturating), then clamp to ±3840."""
-    if math.isnan(value):
+    if value != value:  # NaN
         return 0
-    if math.isinf(value):
-        return PWM_PERIOD if value > 0 else -PWM_PERIOD
-    return max(-PWM_PERIOD, min(PWM_PERIOD, int(value)))
+    if value >= PWM_PERIOD:
+        return PWM_PERIOD
+    if value <= -PWM_PERIOD:
+        return -PWM_PERIOD
+    return int(value)
 
 
 class Pid:

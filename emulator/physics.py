@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from .config import EmulatorConfig
 
@@ -12,9 +12,8 @@ PWM_PERIOD = 3840
 """Full duty in PWM counts (the firmware's timer period)."""
 
 
-@dataclass(frozen=True)
-class Pose:
-    """A planar pose: metres and radians (CCW positive), odom frame."""
+class Pose(NamedTuple):
+    """A planar pose: metres and radians (CCW positive), odom frame (a tuple: cheap per tick)."""
 
     x: float
     y: float
