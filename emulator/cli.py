@@ -37,7 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal")
     where.add_argument("--tcp", type=_host_port, metavar="HOST:PORT", help="listen on TCP")
     parser.add_argument("--link", metavar="PATH", help="with --pty: make PATH a symlink to it")
-    parser.add_argument("--baud", type=int, help="pace each direction to this baud rate")
+    parser.add_argument("--baud", type=int,
+                        help="pace each direction to this baud rate, and the board's blocking "
+                             "answers with it (115200 is the real board: a byte sent while it "
+                             "answers is held or overruns); without it answers take no time")
     parser.add_argument("--drop-rate", type=_rate, default=0.0, help="per-byte drop probability")
     parser.add_argument("--corrupt-rate", type=_rate, default=0.0, help="per-byte bit-flip rate")
     parser.add_argument("--seed", type=int, help="seed for faults and wheel slip")
