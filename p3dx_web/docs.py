@@ -1,0 +1,100 @@
+"""The API documentation: Swagger UI and ReDoc served from local files, and the WebSocket docs.
+
+FastAPI's own /docs and /redoc load their scripts from a CDN, which a robot on an offline
+network cannot reach; `fastapi-offline` ships the same assets in its wheel, served here.
+OpenAPI has no WebSockets, so their messages are described in the API description.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import fastapi_offline
+from fastapi import FastAPI
+from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
+from fastapi.responses import HTMLResponse
+from fastapi.staticfiles import StaticFiles
+
+ASSETS_URL = "/docs-assets"
+ASSETS_DIR = Path(fastapi_offline.__file__).with_name("static")
+
+API_DESCRIPTION = """\
+Pioneer-3DX dashboard and teleoperation API. SI units, ROS conventions (REP-103: x forward,
+y left, θ counter-clockwise; metres, radians, seconds). Firmware refusals answer 409 with
+`{"result": "<Result name>", "code": n}`; invalid input 422 (nothing reaches the robot);
+a link that is down 503; a board that does not answer 504.
+
+## WebSockets
+
+OpenAPI cannot describe WebSockets, so they are described here. Both speak JSON text frames.
+
+### `WS /ws/odometry` (read-only)
+
+One message per status answer from the board (up to the poll rate):
+
+```json
+{"stamp": 1765900000.123, "seq": 42, "frame_id": "odom", "child_frame_id": "base_link",
+ "pose": {"x": 0.5, "y": 0.0, "theta": 0.1,
+          "orientation": {"x": 0.0, "y": 0.0, "z": 0.05, "w": 0.9987}},
+ "twist": {"linear": 0.3, "angular": 0.0},
+ "ticks": {"left": 120, "right": 118}, "delta_ms": 20,
+ "command": {"linear": 0.3, "angular": 0.0, "source": "teleop"}}
+```
+
+`stamp` is Unix time (s) of the answer; `command` is the velocity last put on the wire and
+its source (`teleop`, `rest`, `server` or null). While the board answers no status (in
+Emergency, or with the link down) no message comes: `GET /api/state` gives
+`odometry_age`, the seconds since the last one. A client that stops reading loses the
+oldest messages and is dropped after 5 s stuck.
+
+### `WS /ws/teleop` (drive; needs the token when one is set)
+
+Send:
+
+- `{"linear": 0.3, "angular": 0.0}` — m/s and rad/s; held for the command timeout (0.5 s
+  by default), so resend faster than that while driving; within the server's limits
+  (`GET /api/info` → `limits`);
+- `{"type": "take_over"}` — become the driver (the first client drives; later ones watch).
+
+Receive:
+
+- `{"type": "state", "mode": "config"|"run"|"emergency"|"unknown", "emergency": bool,
+  "driver": "<client id>"|null, "you": "<client id>", "you_drive": bool,
+  "connected": bool, "stalled": bool}` — on connect and on every change;
+- `{"type": "error", "message": "..."}` — a refused message (not a command, another client
+  drives, not in Run, e-stop latched, beyond the limits); nothing was sent;
+- `{"type": "event", "kind": "fault_pin"|"uart_error", ...}` — an unsolicited frame from
+  the board.
+"""
+
+TAGS = [
+    {"name": "state", "description": "Read-only: health, info, the full state, odometry."},
+    {"name": "control", "description": "Mode, emergency stop and velocity commands."},
+    {"name": "config", "description": "Robot geometry, PID gains and battery LED (Config mode)."},
+    {"name": "websocket", "description": "`/ws/odometry` and `/ws/teleop`: see the description "
+                                         "at the top for their messages."},
+]
+
+
+def install_docs(app: FastAPI) -> None:
+    """Serve /docs and /redoc with local assets (create the app with docs_url=redoc_url=None)."""
+    app.mount(ASSETS_URL, StaticFiles(directory=ASSETS_DIR), name="docs-assets")
+    title = app.title
+
+    @app.get("/docs", include_in_schema=False)
+    async def swagger_ui() -> HTMLResponse:
+        return get_swagger_ui_html(
+            openapi_url="/openapi.json", title=f"{title} — API",
+            swagger_js_url=f"{ASSETS_URL}/swagger-ui-bundle.js",
+            swagger_css_url=f"{ASSETS_URL}/swagger-ui.css",
+            swagger_favicon_url=f"{ASSETS_URL}/favicon.png",
+            swagger_ui_parameters={"validatorUrl": None},  # its default is an outside service
+        )
+
+    @app.get("/redoc", include_in_schema=False)
+    async def redoc() -> HTMLResponse:
+        return get_redoc_html(
+            openapi_url="/openapi.json", title=f"{title} — API",
+            redoc_js_url=f"{ASSETS_URL}/redoc.standalone.js",
+            redoc_favicon_url=f"{ASSETS_URL}/favicon.png", with_google_fonts=False,
+        )
