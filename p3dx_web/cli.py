@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
+import logging
 import signal
 import sys
 from typing import Any
@@ -12,6 +14,7 @@ import uvicorn
 from pydantic import ValidationError
 
 from .access import generate_token, is_loopback_host
+from .addresses import PortInUse, check_port_free, reachable_hosts
 from .app import create_app
 from .profile import ProfileError, load_requests
 from .serving import bound_port, uvicorn_config
@@ -20,27 +23,55 @@ from .settings import Settings
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface; every flag left out keeps the env/default value."""
-    parser = argparse.ArgumentParser(prog="p3dx-web", description=__doc__,
-                                     argument_default=argparse.SUPPRESS)
+    parser = argparse.ArgumentParser(
+        prog="p3dx-web", argument_default=argparse.SUPPRESS,
+        description="The Pioneer-3DX web dashboard and teleoperation server: drive the robot\n"
+                    "from a browser, read its odometry over HTTP and WebSocket, watch it in 3D.",
+        epilog="examples:\n"
+               "  p3dx-web --demo                     try it with the built-in emulated robot\n"
+               "  p3dx-web --serial /dev/ttyACM0      the real robot on USB serial\n"
+               "  p3dx-web --host 0.0.0.0             reachable from other machines (a token is "
+               "generated)\n\n"
+               "Every flag can also be set as an environment variable P3DX_<FLAG> "
+               "(e.g. P3DX_TOKEN, P3DX_PORT).\nOpen the URL it prints; the API docs are at "
+               "/docs on the same address.",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--serial", help="device path or pyserial URL (default /dev/ttyACM0)")
-    source.add_argument("--demo", action="store_true", help="drive the built-in emulator")
-    parser.add_argument("--host", help="bind address for API and viser (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, help="HTTP port (default 8000; 0 picks a free one)")
-    parser.add_argument("--viser-port", type=int, help="viser port (default 8080)")
+    source.add_argument("--serial", metavar="DEVICE",
+                        help="the robot's serial port or a pyserial URL such as "
+                             "socket://HOST:PORT (default /dev/ttyACM0)")
+    source.add_argument("--demo", action="store_true",
+                        help="drive a built-in emulated robot instead (no hardware needed)")
+    parser.add_argument("--host", metavar="ADDRESS",
+                        help="address to listen on (default 127.0.0.1, this machine only; "
+                             "0.0.0.0 for every network, which needs a token)")
+    parser.add_argument("--port", type=int, help="dashboard and API port (default 8000)")
+    parser.add_argument("--viser-port", type=int, metavar="PORT",
+                        help="3D scene port (default 8080)")
     parser.add_argument("--no-viser", dest="viser", action="store_false",
-                        help="do not start the 3D scene")
-    parser.add_argument("--poll-hz", type=float, help="status poll rate (default 50)")
-    parser.add_argument("--crc", choices=["on", "off"], help="send real CRCs (default on)")
-    parser.add_argument("--profile", help="TOML profile pushed when the link comes up in Config")
-    parser.add_argument("--command-timeout", type=float, help="s a command holds (default 0.5)")
-    parser.add_argument("--max-linear", type=float, help="m/s (default 0.75, at most 1.2)")
-    parser.add_argument("--max-angular", type=float, help="rad/s (default 2.0, at most 5.2)")
-    parser.add_argument("--max-linear-accel", type=float, help="m/s² (default 1.0)")
-    parser.add_argument("--max-angular-accel", type=float, help="rad/s² (default 3.0)")
-    parser.add_argument("--token", help="required on changing requests (P3DX_TOKEN)")
-    parser.add_argument("--private", action="store_true", help="reads need the token too")
-    parser.add_argument("--allow-origin", action="append", help="another trusted page origin")
+                        help="no 3D scene")
+    parser.add_argument("--poll-hz", type=float, metavar="HZ",
+                        help="how often the robot is asked for its status (default 50)")
+    parser.add_argument("--crc", choices=["on", "off"],
+                        help="checksums on the serial line (default on)")
+    parser.add_argument("--profile", metavar="FILE",
+                        help="TOML file of robot/PID/LED settings sent to the robot in Config "
+                             "mode")
+    parser.add_argument("--command-timeout", type=float, metavar="S",
+                        help="seconds a velocity command lasts unless renewed (default 0.5)")
+    parser.add_argument("--max-linear", type=float, metavar="M/S",
+                        help="top speed allowed (default 0.75, at most 1.2)")
+    parser.add_argument("--max-angular", type=float, metavar="RAD/S",
+                        help="top turn rate allowed (default 2.0, at most 5.2)")
+    parser.add_argument("--max-linear-accel", type=float, metavar="M/S²",
+                        help="speed-up limit (default 1.0)")
+    parser.add_argument("--max-angular-accel", type=float, metavar="RAD/S²",
+                        help="turn speed-up limit (default 3.0)")
+    parser.add_argument("--token", help="secret needed to drive or change anything")
+    parser.add_argument("--private", action="store_true",
+                        help="reading the state needs the token too")
+    parser.add_argument("--allow-origin", action="append", metavar="URL",
+                        help="another web page allowed to use the API (repeatable)")
     return parser
 
 
@@ -55,25 +86,44 @@ def settings_from_args(argv: list[str] | None) -> Settings:
     return settings
 
 
-def ready_line(settings: Settings, port: int) -> str:
-    """The one line printed once the server accepts connections."""
-    host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
+def ready_line(settings: Settings, port: int, hosts: list[str] | None = None) -> str:
+    """The one line printed once the server accepts connections.
+
+    On a wildcard host it names the addresses other machines can use (`hosts`, found from
+    this machine's interfaces when not given), loopback last.
+    """
     query = f"?token={settings.token}" if settings.token else ""
-    return f"p3dx-web: dashboard at http://{host}:{port}/{query}"
+    if hosts is None:
+        hosts = reachable_hosts(settings.host)
+    urls = [f"http://{host}:{port}/{query}" for host in hosts]
+    also = f" (also {', '.join(urls[1:])})" if len(urls) > 1 else ""
+    return f"p3dx-web: dashboard at {urls[0]}{also}"
 
 
 async def serve(settings: Settings) -> bool:
     """Run uvicorn until Ctrl-C/SIGTERM (the lifespan then zeroes the robot and stops all).
 
-    Return False if it never started (port taken, lifespan failed)."""
-    server = uvicorn.Server(uvicorn_config(create_app(settings), settings))
-    task = asyncio.create_task(server.serve())
+    Return False if it never started (lifespan failed); PortInUse for a busy viser port."""
+    app = create_app(settings)
+    server = uvicorn.Server(uvicorn_config(app, settings))
+    # A start-up error we explain in one line (a busy viser port) is not also a traceback.
+    quiet = logging.getLogger("uvicorn.error")
+    quiet.addFilter(lambda _record: app.state.startup_error is None)
+    task = asyncio.create_task(_serve_until_exit(server))
     while not server.started and not task.done():
         await asyncio.sleep(0.02)
     if server.started:
         print(ready_line(settings, bound_port(server)), flush=True)
     await task
+    if app.state.startup_error is not None:
+        raise app.state.startup_error
     return bool(server.started)
+
+
+async def _serve_until_exit(server: uvicorn.Server) -> None:
+    """server.serve(), with uvicorn's SystemExit on a failed start turned into a return."""
+    with contextlib.suppress(SystemExit):
+        await server.serve()
 
 
 def _exit_cleanly(signum: int, frame: object) -> None:
@@ -82,7 +132,8 @@ def _exit_cleanly(signum: int, frame: object) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: exit 2 on bad settings or profile, 1 if the server could not start."""
+    """Entry point: exit 2 on bad settings, profile or a busy port, 1 if the server could not
+    start otherwise."""
     try:
         settings = settings_from_args(argv)
     except ValidationError as exc:
@@ -94,8 +145,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if settings.profile is not None:
             load_requests(settings.profile)  # a bad profile stops us here, clearly
+        check_port_free(settings.host, settings.port, "--port")
+        if settings.viser:
+            check_port_free(settings.host, settings.viser_port, "--viser-port")
         started = asyncio.run(serve(settings))
-    except ProfileError as exc:
+    except (ProfileError, PortInUse) as exc:
         print(f"p3dx-web: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
