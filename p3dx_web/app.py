@@ -12,12 +12,16 @@ from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI
+from fastapi import APIRouter, FastAPI
+from fastapi.responses import JSONResponse
+from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 
 from . import __version__
 from .access import AccessMiddleware, AccessPolicy
+from .addresses import PortInUse
 from .deps import EXCEPTION_HANDLERS
+from .docs import API_DESCRIPTION, TAGS, install_docs
 from .link import RobotLink
 from .profile import DEMO_PROFILE_PATH, load_requests
 from .robot import RobotController
@@ -65,8 +69,9 @@ def create_app(settings: Settings) -> FastAPI:
             yield
 
     app = FastAPI(title="p3dx-web", version=__version__, lifespan=lifespan,
-                  description="Pioneer-3DX dashboard and teleoperation API (SI units, REP-103).")
+                  description=API_DESCRIPTION, openapi_tags=TAGS, docs_url=None, redoc_url=None)
     app.state.settings = settings
+    app.state.startup_error = None
     for exc_type, handler in EXCEPTION_HANDLERS.items():
         app.add_exception_handler(exc_type, handler)
     install_access(app, settings)
@@ -74,10 +79,39 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(config.router)
     app.include_router(control.router)
     app.include_router(ws_router)
+    install_docs(app)
+    install_method_not_allowed(app, [state.router, config.router, control.router])
     page = static_dir()
     if page is not None:
         app.mount("/", StaticFiles(directory=page, html=True), name="static")
     return app
+
+
+HTTP_METHODS = ("GET", "POST", "PUT", "PATCH", "DELETE")
+
+
+def install_method_not_allowed(app: FastAPI, routers: list[APIRouter]) -> None:
+    """405 with `Allow` for a known path asked with another method (the page's mount at `/`
+    would otherwise answer 404 for, say, GET /api/mode)."""
+    allowed: dict[str, set[str]] = {}
+    for router in routers:
+        for route in router.routes:
+            if isinstance(route, APIRoute) and route.methods:
+                allowed.setdefault(route.path, set()).update(route.methods)
+    for path, methods in allowed.items():
+        others = [m for m in HTTP_METHODS if m not in methods]
+        if others:
+            app.add_api_route(path, _not_allowed(sorted(methods)), methods=others,
+                              include_in_schema=False)
+
+
+def _not_allowed(methods: list[str]) -> Any:
+    allow = ", ".join(methods)
+
+    async def not_allowed() -> JSONResponse:
+        return JSONResponse({"detail": f"method not allowed here; use {allow}"},
+                            status_code=405, headers={"Allow": allow})
+    return not_allowed
 
 
 async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitStack) -> None:
@@ -128,6 +162,11 @@ async def _start_viser(app: FastAPI, settings: Settings, controller: RobotContro
                        stack: contextlib.AsyncExitStack) -> None:
     """The 3D scene: a viser server on the API's host, a RobotScene following odometry."""
     server = await asyncio.to_thread(_quiet_viser, settings.host, settings.viser_port)
+    if settings.viser_port not in (0, server.get_port()):
+        # viser takes the next free port by itself; the operator asked for this one.
+        _quiet_stop(server)
+        app.state.startup_error = PortInUse(settings.host, settings.viser_port, "--viser-port")
+        raise app.state.startup_error
     stack.callback(_quiet_stop, server)
     # A wildcard host stays in the URL: the page puts its own host name in its place, so a
     # LAN browser embeds the scene from the machine it reached, not from its own loopback.

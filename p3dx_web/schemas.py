@@ -9,15 +9,29 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic_core import PydanticCustomError
 
 from protocol import ConfigLed, ConfigPid, ConfigRobot, PidConstants
 
 F32_MAX = 3.4028234663852886e38
 U32_MAX = 2**32 - 1
 
-F32 = Annotated[float, Field(ge=-F32_MAX, le=F32_MAX, allow_inf_nan=False)]
-PositiveF32 = Annotated[float, Field(gt=0.0, le=F32_MAX, allow_inf_nan=False)]
+
+
+def _fits_float32(value: float) -> float:
+    """value, if a float32 can hold it (one plain message instead of a 39-digit bound)."""
+    if abs(value) > F32_MAX:
+        raise PydanticCustomError("float32", "must fit a float32 (magnitude at most 3.4e38)")
+    return value
+
+
+_F32_SCHEMA = {"minimum": -F32_MAX, "maximum": F32_MAX}
+F32 = Annotated[float, Field(allow_inf_nan=False, json_schema_extra=_F32_SCHEMA),
+                AfterValidator(_fits_float32)]
+PositiveF32 = Annotated[float, Field(gt=0.0, allow_inf_nan=False,
+                                     json_schema_extra={"maximum": F32_MAX}),
+                        AfterValidator(_fits_float32)]
 
 
 def _integral_float_as_int(value: Any) -> Any:
@@ -44,6 +58,12 @@ class ResultBody(BaseModel):
     code: int
 
 
+class ModeAnswer(ResultBody):
+    """The answer to a mode change; `note` when nothing had to be sent."""
+
+    note: str | None = None
+
+
 class ModeRequest(Strict):
     """Switch the firmware between Config and Run."""
 
@@ -51,16 +71,26 @@ class ModeRequest(Strict):
 
 
 class EmergencyRequest(Strict):
-    """Latch (true) or release (false) the emergency stop."""
+    """Latch (true) or release (false) the emergency stop.
+
+    `client`: the dashboard's teleop client id, so the e-stop's source can be named to the
+    operator (this page / another page); REST clients leave it out (source `api`).
+    """
 
     active: bool
+    client: Annotated[str | None, Field(max_length=32, pattern=r"^[0-9A-Za-z_-]+$")] = None
 
 
 class VelocityRequest(Strict):
-    """A body velocity command, held until renewed or expired (command timeout)."""
+    """A body velocity command, held until renewed or expired (command timeout).
 
-    linear: Annotated[float, Field(ge=-1.2, le=1.2, allow_inf_nan=False, description="m/s")]
-    angular: Annotated[float, Field(ge=-5.2, le=5.2, allow_inf_nan=False, description="rad/s")]
+    Its magnitude is checked against the server's limits (`GET /api/info` → `limits`), with
+    one message naming the limit in force, whatever the value.
+    """
+
+    linear: Annotated[float, Field(allow_inf_nan=False, description="m/s, at most max_linear")]
+    angular: Annotated[float, Field(allow_inf_nan=False,
+                                    description="rad/s, at most max_angular")]
 
 
 class RobotConfig(Strict):

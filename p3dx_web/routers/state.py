@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict
 from typing import Any
 
@@ -36,7 +37,8 @@ async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
 @router.get("/state")
 async def state(controller: Controller) -> dict[str, Any]:
     """Mode, link counters (`stalled`: the board went silent), recent unsolicited frames
-    (`events`: fault pin, UART errors), latest odometry, accepted config, command, e-stop."""
+    (`events`: fault pin, UART errors), latest odometry and `odometry_age` (s since the last
+    status answer; null before the first), accepted config, command, e-stop."""
     link = controller.link
     command = controller.wire_command
     return {
@@ -46,6 +48,7 @@ async def state(controller: Controller) -> dict[str, Any]:
             "events": [event.as_dict() for event in list(link.events)],
         },
         "odometry": controller.latest_odometry,
+        "odometry_age": odometry_age(controller.latest_odometry),
         "config": {
             "robot": RobotConfig.of(controller.config.robot).model_dump(),
             "pid": PidConfig.of(controller.config.pid).model_dump(),
@@ -61,7 +64,15 @@ async def state(controller: Controller) -> dict[str, Any]:
 
 @router.get("/odometry", responses={503: {"description": "no odometry yet"}})
 async def odometry(controller: Controller) -> dict[str, Any]:
-    """The latest odometry (503 before the first status answer)."""
-    if controller.latest_odometry is None:
+    """The latest odometry with its `age` (s since that status answer); 503 before the first."""
+    latest = controller.latest_odometry
+    if latest is None:
         raise HTTPException(503, "no odometry yet (the robot has not reported in Run mode)")
-    return controller.latest_odometry
+    return {**latest, "age": odometry_age(latest)}
+
+
+def odometry_age(odometry: dict[str, Any] | None) -> float | None:
+    """Seconds since the status answer that odometry came from (None before the first)."""
+    if odometry is None:
+        return None
+    return max(0.0, time.time() - float(odometry["stamp"]))

@@ -126,7 +126,12 @@ def test_mode_run_is_followed_by_zero_velocity(client: TestClient, board: Emulat
     zero = sent(board, MessageType.Run_SetVelocity)[-1]
     assert (zero.linear, zero.angular) == (0.0, 0.0)
     assert client.get("/api/state").json()["mode"] == "run"
-    assert client.post("/api/mode", json={"mode": "run"}).status_code == 409
+    before = len(sent(board, MessageType.ModeChange_Run))
+    again = client.post("/api/mode", json={"mode": "run"})  # the mode in force: idempotent
+    assert again.status_code == 200
+    assert again.json() == {"result": "Ok", "code": 0,
+                            "note": "already in run mode; nothing sent"}
+    assert len(sent(board, MessageType.ModeChange_Run)) == before
 
 
 def test_velocity_outside_run_is_409_and_nothing_is_sent(
