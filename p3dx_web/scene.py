@@ -30,6 +30,13 @@ TRUTH_COLOURS = {"body": (230, 60, 60), "wheel": (120, 30, 30), "heading": (230,
 ODOMETRY_TRAIL_COLOUR = (30, 120, 255)
 TRUTH_TRAIL_COLOUR = (230, 60, 60)
 TRUTH_OPACITY = 0.35
+INITIAL_CAMERA_OFFSET = (-1.1, -1.1, 1.0)
+"""m from the robot, behind and to its right: about 1.8 m away, so two seconds of driving at
+half speed (0.75 m) spans about half the view instead of a few pixels."""
+TRUTH_LABEL = "true pose (demo)"
+LEGEND = ("**Blue robot**: where the odometry says it is.  \n"
+          "**Red ghost** (demo only): where the emulated robot really is; the gap between "
+          "them is odometry drift, which a real robot has too but cannot show.")
 
 
 def add_robot_model(
@@ -135,7 +142,7 @@ class RobotScene:
         server.gui.configure_theme(control_width="small", show_share_button=False)
         scene = server.scene
         scene.set_up_direction("+z")
-        server.initial_camera.position = (-2.5, -2.5, 2.0)
+        server.initial_camera.position = INITIAL_CAMERA_OFFSET
         server.initial_camera.look_at = (0.0, 0.0, 0.0)
         scene.add_grid("/ground", width=20.0, height=20.0, plane="xy", cell_size=0.25,
                        section_size=1.0, infinite_grid=True)
@@ -145,8 +152,11 @@ class RobotScene:
                       z=0.004, thickness=0.015))
         self.truth: _TrackedPose | None = None
         if show_truth:
+            truth_frame = add_robot_model(server, "/truth/robot", TRUTH_COLOURS, TRUTH_OPACITY)
+            scene.add_label("/truth/robot/label", TRUTH_LABEL,
+                            position=(0.0, 0.0, BODY_CLEARANCE + BODY_SIZE[2] + 0.15))
             self.truth = _TrackedPose(
-                add_robot_model(server, "/truth/robot", TRUTH_COLOURS, TRUTH_OPACITY),
+                truth_frame,
                 TrailView(server, "/truth/trail", TRUTH_TRAIL_COLOUR, trail_factory(),
                           z=0.003, thickness=0.01))
         self._add_gui()
@@ -154,9 +164,10 @@ class RobotScene:
     def _add_gui(self) -> None:
         """View-only controls: nothing here reaches the robot."""
         gui = self.server.gui
+        self.legend = gui.add_markdown(LEGEND) if self.truth is not None else None
         with gui.add_folder("View"):
             self.clear_button = gui.add_button("Clear trail", hint="Forget the drawn trail(s)")
-            self.follow_checkbox = gui.add_checkbox("Follow robot", False,
+            self.follow_checkbox = gui.add_checkbox("Follow robot", True,
                                                     hint="Keep the camera on the robot")
             self.trail_checkbox = gui.add_checkbox("Show trail", True)
             self.truth_checkbox = (gui.add_checkbox("Show ground truth", True,

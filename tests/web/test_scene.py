@@ -17,7 +17,7 @@ import zstandard
 from websockets.sync.client import ClientConnection, connect
 from websockets.sync.connection import Connection
 
-from p3dx_web.scene import BODY_SIZE, TRUTH_OPACITY, RobotScene
+from p3dx_web.scene import BODY_SIZE, TRUTH_LABEL, TRUTH_OPACITY, RobotScene
 from p3dx_web.trail import PoseTrail
 from tests.waiting import wait_for
 
@@ -200,6 +200,26 @@ def test_demo_mode_draws_a_translucent_ground_truth(
     assert not scene.odometry.trail_view.root.visible
 
 
+def test_the_scene_starts_close_following_the_robot_and_explains_the_ghost(
+    server: viser.ViserServer, clock: VirtualClock,
+) -> None:
+    scene = RobotScene(server, show_truth=True, clock=clock)
+    assert scene.follow_robot  # on from the start
+    offset = np.array(server.initial_camera.position) - np.array(server.initial_camera.look_at)
+    # Two seconds at half the default top speed (0.75 m) must be a good part of the view:
+    # with viser's ~50° field of view that needs the camera within about 2 m.
+    assert float(np.linalg.norm(offset)) < 2.0
+    label = scene_node(server, "/truth/robot/label")
+    assert label is not None and label.text == TRUTH_LABEL  # moves with the ghost
+    assert scene.legend is not None and "Red ghost" in scene.legend.content
+    plain = RobotScene(viser.ViserServer(host="127.0.0.1", port=0, verbose=False),
+                       show_truth=False, clock=clock)
+    try:
+        assert plain.legend is None  # no ghost, nothing to explain
+    finally:
+        plain.server.stop()
+
+
 def test_without_truth_there_is_no_second_robot(
     server: viser.ViserServer, clock: VirtualClock,
 ) -> None:
@@ -288,6 +308,9 @@ def test_gui_clear_button_and_follow_checkbox_over_the_websocket(
         wait_until(lambda: scene.trail.point_count == 0, "the Clear trail button")
         assert not scene.odometry.trail_view.chunk_handles
 
+        assert scene.follow_robot  # on by default
+        send(ws, "GuiUpdateMessage", uuid=gui_uuid(scene.follow_checkbox), updates={"value": False})
+        wait_until(lambda: not scene.follow_robot, "Follow robot unticked")
         send(ws, "GuiUpdateMessage", uuid=gui_uuid(scene.follow_checkbox), updates={"value": True})
         wait_until(lambda: scene.follow_robot, "the Follow robot checkbox")
         last = 19 * 0.05  # ticking the box centres the camera on the robot at rest at once
