@@ -1,7 +1,9 @@
 // The dashboard: wires server state, teleop inputs, e-stop, mode, telemetry and config forms.
 
 import { ReconnectingSocket, accessToken, callApi, describeResult } from "./api.js";
-import { setupConfigForms } from "./config.js";
+import { setupConfigForms, updateConfigForms } from "./config.js";
+import { EventLog, boardEventText, stateChanges } from "./eventlog.js";
+import { SceneFocusGuard } from "./focus.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
 import { KeyboardInput } from "./keyboard.js";
@@ -18,21 +20,32 @@ const state = {
   emergencySource: null,
   driver: null,
   you: null,
+  myIds: new Set(),
   youDrive: false,
+  stalled: false,
   robotConnected: false,
   teleopOpen: false,
   odometryOpen: false,
   link: null,
   framesPerSecond: null,
+  sceneHasKeys: false,
+  lastSentWasZero: true,
 };
+
+const events = new EventLog($("event-list"));
+let lastTeleopState = null;
+let estopEntry = null;
 
 const teleopSocket = new ReconnectingSocket("/ws/teleop", {
   onOpen: () => {
     state.teleopOpen = true;
+    events.add("link", "Connected to the server");
     render();
   },
   onClose: () => {
+    if (state.teleopOpen) events.add("link", "Lost the server — reconnecting");
     state.teleopOpen = false;
+    lastTeleopState = null;
     sender.stop({ sendZero: false });
     render();
   },
@@ -61,10 +74,17 @@ const sender = new TeleopSender(teleopSocket, {
     return { linear, angular: Math.min(maxAngular, (maxAngular * linear) / maxLinear) };
   },
   onSend: (command) => {
+    state.lastSentWasZero = command.linear === 0 && command.angular === 0;
     $("command-readout").textContent =
       `${command.linear.toFixed(2)} m/s · ${command.angular.toFixed(2)} rad/s`;
   },
 });
+
+/** Stop this page's inputs; a zero goes out only if this page could drive (anything else is
+ * refused by the server, and would come back as an error for the page's own housekeeping). */
+function stopDriving() {
+  sender.stop({ sendZero: canDrive() });
+}
 
 new KeyboardInput(sender, { onEmergency: engageEmergency });
 new JoystickInput(sender, $("joystick"), $("joystick").querySelector(".knob"));
@@ -72,14 +92,23 @@ new GamepadInput(sender, { onStatus: (text) => ($("gamepad-status").textContent 
 
 // Stop at once whenever the operator may have lost sight of the page.
 window.addEventListener("blur", () => {
-  sender.stop();
+  stopDriving();
   render();
 });
 window.addEventListener("focus", () => render());
 document.addEventListener("visibilitychange", () => {
-  if (document.visibilityState === "hidden") sender.stop();
+  if (document.visibilityState === "hidden") stopDriving();
 });
-window.addEventListener("pagehide", () => sender.stop());
+window.addEventListener("pagehide", () => stopDriving());
+
+// A click or drag in the 3D scene must not take the keyboard (and Space) away from the page.
+new SceneFocusGuard($("viser-frame"), $("focus-sink"), {
+  onChange: (sceneHasKeys) => {
+    if (state.sceneHasKeys === sceneHasKeys) return;
+    state.sceneHasKeys = sceneHasKeys;
+    render();
+  },
+});
 
 function onTeleopMessage(message) {
   if (message.type === "state") {
@@ -87,13 +116,40 @@ function onTeleopMessage(message) {
     state.emergency = Boolean(message.emergency);
     state.driver = message.driver ?? null;
     state.you = message.you ?? null;
+    if (state.you) state.myIds.add(state.you);
     state.youDrive = Boolean(message.you_drive);
     state.robotConnected = Boolean(message.connected);
+    state.stalled = Boolean(message.stalled);
+    if ("emergency_source" in message) state.emergencySource = message.emergency_source;
+    logStateChanges(message);
     if (!canDrive()) sender.stop({ sendZero: false });
     render();
   } else if (message.type === "error") {
-    showMessage(message.message ?? "refused");
+    // A refused zero is the page's own housekeeping (stopping while not allowed to drive):
+    // nothing the operator has to know about.
+    if (state.lastSentWasZero) return;
+    const text = message.message ?? "refused";
+    events.add("refusal", `Refused: ${text}`);
+    showMessage(text);
+  } else if (message.type === "event") {
+    events.add("board", boardEventText(message));
   }
+}
+
+/** Put what changed since the last state message in the event list. */
+function logStateChanges(message) {
+  const next = {
+    connected: state.robotConnected, stalled: state.stalled, mode: state.mode,
+    emergency: state.emergency, driver: state.driver, you: state.you,
+  };
+  for (const [kind, text] of stateChanges(lastTeleopState, next, emergencySourceSuffix)) {
+    const entry = events.add(kind, text);
+    if (kind === "estop" && state.emergency) {
+      estopEntry = entry;
+      if (!("emergency_source" in message)) pollState(); // the source comes with the state
+    }
+  }
+  lastTeleopState = next;
 }
 
 let messageTimer = null;
@@ -106,27 +162,54 @@ function showMessage(text) {
   messageTimer = setTimeout(() => (toast.hidden = true), 4000);
 }
 
+/** This page's id for the server (so the e-stop banner can say "this page"). */
+function clientField() {
+  return state.you ? { client: state.you } : {};
+}
+
 async function engageEmergency() {
   sender.stop();
   state.emergency = true;
   render();
-  const result = await callApi("POST", "/api/emergency", { active: true });
-  if (!result.ok) showMessage(`E-stop: ${describeResult(result)}`);
+  const result = await callApi("POST", "/api/emergency", { active: true, ...clientField() });
+  if (!result.ok) refused(`E-stop: ${describeResult(result)}`);
   pollState();
 }
 
 async function releaseEmergency() {
-  const result = await callApi("POST", "/api/emergency", { active: false });
-  if (!result.ok) showMessage(`Release: ${describeResult(result)}`);
+  const result = await callApi("POST", "/api/emergency", { active: false, ...clientField() });
+  if (!result.ok) refused(`Release: ${describeResult(result)}`);
   pollState();
 }
 
 async function requestMode(mode) {
-  sender.stop();
+  stopDriving();
   if (state.mode === mode) return;
   const result = await callApi("POST", "/api/mode", { mode });
-  if (!result.ok) showMessage(`Mode ${mode}: ${describeResult(result)}`);
+  if (!result.ok) refused(`Mode ${mode}: ${describeResult(result)}`);
   pollState();
+}
+
+/** A refused action of the operator's: a toast and an entry in the event list. */
+function refused(text) {
+  events.add("refusal", text);
+  showMessage(text);
+}
+
+/** Who latched the e-stop, in the operator's words. */
+function emergencySourceText(source) {
+  if (!source) return "";
+  if (source.startsWith("page:")) {
+    return state.myIds.has(source.slice(5)) ? "this page" : "another dashboard";
+  }
+  if (source === "api") return "a REST client";
+  if (source === "firmware") return "the board (its watchdog or user button)";
+  return source;
+}
+
+function emergencySourceSuffix() {
+  const text = emergencySourceText(state.emergencySource);
+  return text ? ` by ${text}` : "";
 }
 
 $("estop").addEventListener("click", engageEmergency);
@@ -147,6 +230,10 @@ async function pollState() {
   if (body.emergency && typeof body.emergency === "object") {
     state.emergency = Boolean(body.emergency.active);
     state.emergencySource = body.emergency.source ?? null;
+    if (estopEntry && state.emergency) {
+      events.update(estopEntry, `E-stop latched${emergencySourceSuffix()}`);
+    }
+    if (!state.emergency) estopEntry = null;
   }
   if (state.link) {
     state.robotConnected = Boolean(state.link.connected);
@@ -160,7 +247,11 @@ async function pollState() {
   render();
 }
 
-const telemetry = new TelemetryView($);
+// Stale after a few poll periods without a status answer (at least half a second: the page
+// draws at 20 Hz and a loaded machine delays messages).
+const telemetry = new TelemetryView($, {
+  staleAfterS: () => Math.max(0.5, 5 / (state.info?.poll_hz ?? 50)),
+});
 
 new ReconnectingSocket("/ws/odometry", {
   onOpen: () => {
@@ -192,8 +283,8 @@ function render() {
     : "Robot link down — the server is reconnecting to the robot…";
   const emergencyBanner = $("emergency-banner");
   emergencyBanner.hidden = !state.emergency;
-  const source = state.emergencySource ? ` (${state.emergencySource})` : "";
-  emergencyBanner.textContent = `EMERGENCY STOP latched${source} — press Release to continue`;
+  emergencyBanner.textContent =
+    `EMERGENCY STOP latched${emergencySourceSuffix()} — press Release to continue`;
   $("estop").classList.toggle("latched", state.emergency);
   $("estop").querySelector(".estop-main").textContent = state.emergency ? "STOPPED" : "E-STOP";
   $("estop-release").disabled = !state.emergency;
@@ -204,15 +295,24 @@ function render() {
     button.classList.toggle("selected", button.dataset.mode === state.mode);
   }
   const othersDrive = state.driver !== null && !state.youDrive;
+  const blocker = driveBlocker();
   $("driver-status").querySelector(".driver-text").textContent = !state.teleopOpen
-    ? "Offline"
+    ? "Offline — not connected to the server"
     : othersDrive
       ? "Viewer — another client drives"
-      : state.youDrive
-        ? "You are driving"
-        : "Nobody drives — you can";
-  $("driver-status").dataset.role = !state.teleopOpen ? "offline" : othersDrive ? "viewer" : "driver";
+      : blocker
+        ? `Not driving — ${blocker}`
+        : "You are driving";
+  const role = !state.teleopOpen ? "offline" : othersDrive ? "viewer" : blocker ? "blocked" : "driver";
+  $("driver-status").dataset.role = role;
+  $("driver-status").dataset.seat = !state.teleopOpen ? "none" : othersDrive ? "other" : "yours";
   $("take-over").hidden = !othersDrive || !state.teleopOpen;
+  if (state.emergency) {
+    $("command-readout").textContent = "0.00 m/s · 0.00 rad/s (e-stop)";
+  } else if ($("command-readout").textContent.endsWith("(e-stop)")) {
+    $("command-readout").textContent = "0.00 m/s · 0.00 rad/s";
+  }
+  updateConfigForms(document, state.mode, $("config-note"));
 
   $("mode-hint").textContent = driveHint();
   $("mode-hint").hidden = $("mode-hint").textContent === "";
@@ -228,8 +328,19 @@ function render() {
   }
 }
 
+/** Why this page cannot drive now, short (empty when it can, or when another client drives). */
+function driveBlocker() {
+  if (!state.teleopOpen) return "not connected to the server";
+  if (!state.robotConnected) return "no link to the robot";
+  if (state.emergency) return "e-stop latched";
+  if (state.mode === "config") return "Config mode (press Run)";
+  if (state.mode !== "run") return `mode ${state.mode}`;
+  return "";
+}
+
 /** What keeps the operator from driving right now, in words (empty when they can). */
 function driveHint() {
+  if (state.sceneHasKeys) return "Keys are going to the 3D scene — taking them back…";
   if (!state.teleopOpen) return "Disconnected from the server";
   if (!state.robotConnected) return "No link to the robot";
   if (state.emergency) return ""; // the emergency banner says it
@@ -273,6 +384,7 @@ async function loadInfo() {
   }
   if (state.info.viser_url) $("viser-frame").src = sceneUrl(state.info.viser_url);
   const demo = state.info.demo ? " · demo (emulated robot)" : "";
+  $("scene-legend").hidden = !(state.info.demo && state.info.viser_url);
   $("about").textContent = `p3dx-web ${state.info.version ?? ""}${demo} · poll ${state.info.poll_hz ?? "?"} Hz`;
   if (state.info.token_required && !accessToken()) {
     showMessage("This server needs an access token: open the page with ?token=…");

@@ -174,3 +174,28 @@ export function setupConfigForms(root, { mode }) {
     });
   }
 }
+
+/** Why configuration cannot be sent in `mode` (empty in Config mode, where it works). */
+export function configBlockedReason(mode) {
+  if (mode === "config") return "";
+  if (mode === "run") {
+    return "Configuration works in Config mode only, before the first Run: this firmware " +
+      "cannot go back from Run to Config without a reset.";
+  }
+  if (mode === "emergency") return "Configuration works in Config mode only (the robot is in Emergency).";
+  return "Configuration works in Config mode only (the robot's mode is not known yet).";
+}
+
+/** Enable the config forms' Apply buttons in Config mode; elsewhere disable them and say why
+ * (the fields stay editable, so values can be prepared). */
+export function updateConfigForms(root, mode, note) {
+  const reason = configBlockedReason(mode);
+  for (const form of root.querySelectorAll("form[data-config]")) {
+    const button = form.querySelector("button[type=submit]");
+    button.disabled = reason !== "";
+    button.title = reason;
+    form.classList.toggle("blocked", reason !== "");
+  }
+  note.textContent = reason;
+  note.hidden = reason === "";
+}

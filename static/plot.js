@@ -10,7 +10,16 @@ export class StripChart {
     this.unit = unit;
     this.minSpan = minSpan;
     this.latestT = null;
+    this.note = "";
     this.dirty = true;
+  }
+
+  /** Move the right edge on to time t without a sample (no data: the trace slides away),
+   * with a note drawn over the chart ("" for none). */
+  advanceTo(t, note) {
+    if (this.latestT !== null && t > this.latestT) this.latestT = t;
+    if (note !== this.note || note) this.dirty = true;
+    this.note = note;
   }
 
   /** Add one sample per series (values in the order the series were given). */
@@ -80,6 +89,13 @@ export class StripChart {
       ctx.stroke();
     }
     ctx.setLineDash([]);
+    if (this.note) {
+      ctx.fillStyle = "#ecc94b";
+      ctx.font = "11px system-ui, sans-serif";
+      ctx.textAlign = "right";
+      ctx.fillText(this.note, w - 6, 14);
+      ctx.textAlign = "start";
+    }
   }
 
   /** The value range shown: every visible sample, symmetric-ish, at least minSpan wide. */

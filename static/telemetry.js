@@ -1,4 +1,5 @@
-// Telemetry: commanded vs measured velocity strip charts and the odometry readout.
+// Telemetry: commanded vs measured velocity strip charts and the odometry readout, marked
+// stale (greyed, with its age) when no status answer has come for a while.
 
 import { StripChart } from "./plot.js";
 
@@ -7,12 +8,22 @@ const SERIES = [
   { name: "measured", color: "#63b3ed" },
 ];
 
+/** Age text: "0.8 s", "42 s", "3 min". */
+export function formatAge(seconds) {
+  if (seconds < 10) return `${seconds.toFixed(1)} s`;
+  if (seconds < 120) return `${Math.round(seconds)} s`;
+  return `${Math.round(seconds / 60)} min`;
+}
+
 /** Feeds odometry messages (from /ws/odometry) into two charts and five readouts. */
 export class TelemetryView {
-  /** find(testid) returns the element with that data-testid. */
-  constructor(find) {
+  /** find(testid) returns the element with that data-testid; staleAfterS() the age (s) past
+   * which values count as stale. */
+  constructor(find, { staleAfterS = () => 0.5 } = {}) {
     this.find = find;
+    this.staleAfterS = staleAfterS;
     this.latest = null;
+    this.receivedAt = null;
     this.linear = new StripChart(find("plot-linear"), { series: SERIES, unit: "m/s" });
     this.angular = new StripChart(find("plot-angular"), {
       series: SERIES,
@@ -25,17 +36,40 @@ export class TelemetryView {
   push(odometry) {
     if (!odometry || !odometry.pose || !odometry.twist) return;
     this.latest = odometry;
+    this.receivedAt = performance.now();
     const t = Number(odometry.stamp);
     const command = odometry.command ?? {};
     this.linear.push(t, [command.linear, odometry.twist.linear]);
     this.angular.push(t, [command.angular, odometry.twist.angular]);
   }
 
+  /** Seconds since the last odometry message reached the page (null before the first). */
+  ageS() {
+    return this.receivedAt === null ? null : (performance.now() - this.receivedAt) / 1000;
+  }
+
+  /** True when the values shown are older than the stale threshold. */
+  isStale() {
+    const age = this.ageS();
+    return age !== null && age > this.staleAfterS();
+  }
+
   /** Redraw the charts and readouts. */
   draw() {
+    const odometry = this.latest;
+    const age = this.ageS();
+    const stale = this.isStale();
+    const note = stale ? `no data for ${formatAge(age)}` : "";
+    if (odometry) {
+      const now = Number(odometry.stamp) + (stale ? age : 0);
+      this.linear.advanceTo(now, note);
+      this.angular.advanceTo(now, note);
+    }
     this.linear.draw();
     this.angular.draw();
-    const odometry = this.latest;
+    const card = this.find("odometry-card");
+    card.classList.toggle("stale", stale);
+    this.find("odometry-age").textContent = stale ? `stale — last status ${formatAge(age)} ago` : "";
     if (!odometry) return;
     const fmt = (v, digits) => (Number.isFinite(v) ? v.toFixed(digits) : "–");
     this.find("readout-x").textContent = fmt(odometry.pose.x, 3);

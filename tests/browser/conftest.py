@@ -108,7 +108,8 @@ def dashboard(browser: Browser, server: Server) -> Iterator[Page]:
     errors: list[str] = []
     page.on("pageerror", lambda error: errors.append(str(error)))
     page.goto(server.base_url + "/")
-    page.get_by_test_id("driver-status").get_by_text("You are driving").wait_for(timeout=20_000)
+    # This page holds the driver's seat (it drives as soon as the robot is in Run).
+    page.locator('[data-testid="driver-status"][data-seat="yours"]').wait_for(timeout=20_000)
     yield page
     context.close()
     assert errors == [], f"uncaught errors in the page: {errors}"

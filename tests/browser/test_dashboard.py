@@ -40,6 +40,89 @@ def tidy_for_screenshot(page: Page) -> None:
     page.get_by_role("heading", name="Drive").click()
 
 
+def test_config_forms_work_in_config_and_pressing_run_shows_no_error(
+    dashboard: Page, server: Server
+) -> None:
+    """First in the module: the demo starts in Config, where configuration works; pressing
+    Run brings no error toast (the page's own zero), and disables the forms with the reason."""
+    assert server.state()["mode"] == "config"
+    note = dashboard.get_by_test_id("config-note")
+    assert note.is_hidden()
+    before = server.get("/api/config/pid")
+    dashboard.get_by_test_id("config-pid").locator("summary").click()
+    proportional = dashboard.get_by_test_id("pid-left-proportional")
+    wait_until(lambda: proportional.input_value() != "", what="the PID form prefilled")
+    result = dashboard.get_by_test_id("pid-result")
+    # A value the server would refuse is caught in the page and nothing is sent.
+    kept = proportional.input_value()
+    proportional.fill("fast")
+    dashboard.get_by_test_id("pid-submit").click()
+    wait_until(lambda: "Not sent" in result.inner_text(), what="client-side validation")
+    proportional.fill(kept)
+    dashboard.get_by_test_id("pid-submit").click()
+    wait_until(lambda: result.inner_text() == "Ok", what="Ok from the firmware")
+    assert server.get("/api/config/pid") == before
+
+    dashboard.get_by_role("heading", name="Drive").click()  # the page has the keyboard focus
+    dashboard.get_by_test_id("mode-run").click()
+    wait_until(lambda: server.state()["mode"] == "run", what="Run mode")
+    wait_until(lambda: dashboard.get_by_test_id("mode-value").inner_text() == "run", what="shown")
+    dashboard.wait_for_timeout(800)  # the refusal of a zero would come back within this
+    assert dashboard.get_by_test_id("message").is_hidden(), dashboard.get_by_test_id(
+        "message").inner_text()
+    assert dashboard.get_by_test_id("pid-submit").is_disabled()
+    assert "before the first Run" in note.inner_text()
+    assert "Mode config → run" in dashboard.get_by_test_id("event-list").inner_text()
+    assert dashboard.get_by_test_id("driver-status").inner_text() == "You are driving"
+    # Demo mode: the page says what the red ghost in the scene is.
+    assert "demo only" in dashboard.get_by_test_id("scene-legend").inner_text()
+    dashboard.get_by_test_id("config-pid").locator("summary").click()
+
+
+def test_a_drag_in_the_scene_keeps_space_as_the_estop(driving: Page, server: Server) -> None:
+    frame_element = driving.get_by_test_id("viser-frame")
+    frame = frame_element.element_handle().content_frame()
+    assert frame is not None
+    frame.wait_for_selector("canvas", timeout=30_000)
+    box = frame_element.bounding_box()
+    assert box is not None
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    driving.mouse.move(x, y)
+    driving.mouse.down()
+    driving.mouse.move(x + 120, y + 40, steps=8)  # orbit the camera
+    driving.mouse.up()
+    driving.keyboard.press("Space")
+    wait_until(lambda: server.state()["emergency"]["active"], what="e-stop after Space")
+    assert driving.evaluate("document.activeElement?.tagName") != "IFRAME"
+    banner = driving.get_by_test_id("emergency-banner")
+    wait_until(lambda: "by this page" in banner.inner_text(), what="the banner naming the page")
+    driving.get_by_test_id("estop-release").click()
+    wait_until(lambda: not server.state()["emergency"]["active"], what="release")
+
+
+def test_during_an_estop_values_are_stale_and_the_command_is_zero(
+    driving: Page, server: Server
+) -> None:
+    start = server.pose()
+    driving.keyboard.down("KeyW")
+    wait_until(lambda: forward_progress(server, start) > 0.05, what="driving forward")
+    server.post("/api/emergency", {"active": True})  # a script latches it, not this page
+    driving.keyboard.up("KeyW")
+    # The board answers no status in Emergency: the page greys the values and shows the age.
+    age = driving.get_by_test_id("odometry-age")
+    wait_until(lambda: "stale" in (age.text_content() or ""), what="the odometry marked stale")
+    assert "stale" in (driving.get_by_test_id("odometry-card").get_attribute("class") or "")
+    assert "(e-stop)" in driving.get_by_test_id("command-readout").inner_text()
+    assert driving.get_by_test_id("command-readout").inner_text().startswith("0.00 m/s")
+    banner = driving.get_by_test_id("emergency-banner")
+    wait_until(lambda: "by a REST client" in banner.inner_text(), what="the source named")
+    wait_until(lambda: server.state()["odometry_age"] > 1.0, what="the state's odometry age")
+    events = driving.get_by_test_id("event-list").inner_text()
+    assert "E-stop latched" in events
+    server.post("/api/emergency", {"active": False})
+    wait_until(lambda: age.text_content() == "", what="fresh values after the release")
+
+
 def test_holding_w_drives_forward_and_release_stops(driving: Page, server: Server) -> None:
     start = server.pose()
     driving.keyboard.down("KeyW")
@@ -110,33 +193,6 @@ def test_space_and_button_latch_the_emergency_and_release_works(
     wait_until(lambda: not server.state()["emergency"]["active"], what="second release")
     wait_until(lambda: server.state()["mode"] == "run", what="back in Run after release")
     assert server.is_stopped()
-
-
-def test_pid_form_shows_the_firmware_result(driving: Page, server: Server) -> None:
-    before = server.get("/api/config/pid")
-    driving.get_by_test_id("config-pid").locator("summary").click()
-    proportional = driving.get_by_test_id("pid-left-proportional")
-    wait_until(lambda: proportional.input_value() != "", what="the PID form prefilled")
-    result = driving.get_by_test_id("pid-result")
-
-    # In Run mode the firmware refuses configuration; the page names the error and the fix.
-    driving.get_by_test_id("pid-submit").click()
-    wait_until(lambda: "Error_Command_NotAvailable" in result.inner_text(), what="refusal")
-    assert "switch to Config first" in result.inner_text()
-
-    # A value the server would refuse is caught in the page and nothing is sent.
-    kept = proportional.input_value()
-    proportional.fill("fast")
-    driving.get_by_test_id("pid-submit").click()
-    wait_until(lambda: "Not sent" in result.inner_text(), what="client-side validation")
-    proportional.fill(kept)
-
-    driving.get_by_test_id("mode-config").click()
-    wait_until(lambda: server.state()["mode"] == "config", what="config mode")
-    driving.get_by_test_id("pid-submit").click()
-    wait_until(lambda: result.inner_text() == "Ok", what="Ok from the firmware")
-    assert server.get("/api/config/pid") == before
-    driving.get_by_test_id("config-pid").locator("summary").click()
 
 
 def test_hiding_the_tab_stops_the_robot(driving: Page, server: Server) -> None:

@@ -30,7 +30,9 @@ def test_token_from_the_page_url_is_used_for_websocket_and_posts(
     try:
         page = context.new_page()
         page.goto(f"{token_server.base_url}/?token={TOKEN}")
-        page.get_by_test_id("driver-status").get_by_text("You are driving").wait_for()
+        page.locator('[data-testid="driver-status"][data-seat="yours"]').wait_for()
+        # In Config mode the page holds the seat but says why it cannot drive yet.
+        assert "Config mode" in page.get_by_test_id("driver-status").inner_text()
         assert page.evaluate("sessionStorage.getItem('p3dx-token')") == TOKEN
         page.get_by_test_id("estop").click()
         wait_until(lambda: token_server.state()["emergency"]["active"], what="e-stop with token")
