@@ -1,5 +1,6 @@
 """Drive a square over REST and print the odometry from the WebSocket.
 
+    . .venv/bin/activate         # the environment ./scripts/demo.sh made
     p3dx-web --demo &            # or a server on the real robot
     python examples/01_drive_square.py --side 0.5
 
