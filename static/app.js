@@ -9,6 +9,7 @@ import { JoystickInput } from "./joystick.js";
 import { KeyboardInput } from "./keyboard.js";
 import { TeleopSender } from "./teleop.js";
 import { TelemetryView } from "./telemetry.js";
+import { driveBlocker, driveHint, emergencySourceText, sceneUrl } from "./wording.js";
 
 const $ = (testid) => document.querySelector(`[data-testid="${testid}"]`);
 
@@ -196,19 +197,8 @@ function refused(text) {
   showMessage(text);
 }
 
-/** Who latched the e-stop, in the operator's words. */
-function emergencySourceText(source) {
-  if (!source) return "";
-  if (source.startsWith("page:")) {
-    return state.myIds.has(source.slice(5)) ? "this page" : "another dashboard";
-  }
-  if (source === "api") return "a REST client";
-  if (source === "firmware") return "the board (its watchdog or user button)";
-  return source;
-}
-
 function emergencySourceSuffix() {
-  const text = emergencySourceText(state.emergencySource);
+  const text = emergencySourceText(state.emergencySource, state.myIds);
   return text ? ` by ${text}` : "";
 }
 
@@ -295,7 +285,7 @@ function render() {
     button.classList.toggle("selected", button.dataset.mode === state.mode);
   }
   const othersDrive = state.driver !== null && !state.youDrive;
-  const blocker = driveBlocker();
+  const blocker = driveBlocker(state);
   $("driver-status").querySelector(".driver-text").textContent = !state.teleopOpen
     ? "Offline — not connected to the server"
     : othersDrive
@@ -314,7 +304,7 @@ function render() {
   }
   updateConfigForms(document, state.mode, $("config-note"));
 
-  $("mode-hint").textContent = driveHint();
+  $("mode-hint").textContent = driveHint(state);
   $("mode-hint").hidden = $("mode-hint").textContent === "";
   $("speed-value").textContent = `${Number(speedSlider.value).toFixed(2)} m/s`;
 
@@ -326,46 +316,6 @@ function render() {
     $("link-rtt").textContent = Number.isFinite(link.rtt_ms) ? link.rtt_ms.toFixed(1) : "–";
     $("link-url").textContent = link.url ?? "";
   }
-}
-
-/** Why this page cannot drive now, short (empty when it can, or when another client drives). */
-function driveBlocker() {
-  if (!state.teleopOpen) return "not connected to the server";
-  if (!state.robotConnected) return "no link to the robot";
-  if (state.emergency) return "e-stop latched";
-  if (state.mode === "config") return "Config mode (press Run)";
-  if (state.mode !== "run") return `mode ${state.mode}`;
-  return "";
-}
-
-/** What keeps the operator from driving right now, in words (empty when they can). */
-function driveHint() {
-  if (state.sceneHasKeys) return "Keys are going to the 3D scene — taking them back…";
-  if (!state.teleopOpen) return "Disconnected from the server";
-  if (!state.robotConnected) return "No link to the robot";
-  if (state.emergency) return ""; // the emergency banner says it
-  if (state.mode === "config") return "Config mode — switch to Run to drive";
-  if (state.mode !== "run") return `Mode ${state.mode} — switch to Run to drive`;
-  if (state.driver !== null && !state.youDrive) return "Another client drives — Take over";
-  if (!document.hasFocus()) return "Keyboard paused — click the panel to drive with the keys";
-  return "";
-}
-
-const LOOPBACK_NAMES = ["127.0.0.1", "localhost"];
-
-/**
- * The URL to embed the viser scene from. On loopback the scene gets the other loopback name
- * than the page (127.0.0.1 ↔ localhost): a different site, so the browser renders it in its
- * own process and its software-WebGL load cannot starve this page's teleop timers.
- */
-function sceneUrl(viserUrl) {
-  const url = new URL(viserUrl, window.location.href);
-  const page = window.location.hostname;
-  if (url.hostname === "0.0.0.0" || url.hostname === "[::]") url.hostname = page;
-  if (LOOPBACK_NAMES.includes(page) && LOOPBACK_NAMES.includes(url.hostname)) {
-    url.hostname = page === "localhost" ? "127.0.0.1" : "localhost";
-  }
-  return url.toString();
 }
 
 /** Load /api/info (retrying until the server answers), then embed the 3D scene. */
