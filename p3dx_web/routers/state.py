@@ -35,7 +35,7 @@ async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
 
 
 @router.get("/state")
-async def state(controller: Controller) -> dict[str, Any]:
+async def state(request: Request, controller: Controller) -> dict[str, Any]:
     """Mode, link counters (`stalled`: the board went silent), recent unsolicited frames
     (`events`: fault pin, UART errors), latest odometry and `odometry_age` (s since the last
     status answer; null before the first), accepted config, command, e-stop."""
@@ -58,7 +58,7 @@ async def state(controller: Controller) -> dict[str, Any]:
                     "source": command.source},
         "emergency": controller.emergency_state(),
         "driver": controller.driver,
-        "odometry_clients": controller.odometry_subscribers,
+        "odometry_clients": request.app.state.odometry_fanout.clients,
     }
 
 
