@@ -59,8 +59,10 @@ Send:
 Receive:
 
 - `{"type": "state", "mode": "config"|"run"|"emergency"|"unknown", "emergency": bool,
+  "emergency_source": "page:<client id>"|"api"|"firmware"|null,
   "driver": "<client id>"|null, "you": "<client id>", "you_drive": bool,
-  "connected": bool, "stalled": bool}` — on connect and on every change;
+  "connected": bool, "stalled": bool}` — on connect and on every change (`emergency_source`:
+  who latched it — a dashboard, a REST client, or the board's own watchdog or button);
 - `{"type": "error", "message": "..."}` — a refused message (not a command, another client
   drives, not in Run, e-stop latched, beyond the limits); nothing was sent;
 - `{"type": "event", "kind": "fault_pin"|"uart_error", ...}` — an unsolicited frame from

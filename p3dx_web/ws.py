@@ -139,9 +139,10 @@ class TeleopHub:
     def state_for(self, client: str) -> dict[str, Any]:
         """The state message as client sees it."""
         controller = self.controller
+        emergency = controller.emergency_state()
         return {
             "type": "state", "mode": controller.mode.value,
-            "emergency": controller.emergency_state()["active"],
+            "emergency": emergency["active"], "emergency_source": emergency["source"],
             "driver": self.seat.driver, "you": client, "you_drive": self.seat.driver == client,
             "connected": controller.link.connected,
             "stalled": controller.link.stats.stalled,

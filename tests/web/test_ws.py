@@ -85,6 +85,21 @@ def test_teleop_first_drives_second_watches_and_takes_over(base_url: str) -> Non
             assert httpx.get(base_url + "/api/state").json()["driver"] == state_b["you"]
 
 
+def test_teleop_state_names_who_latched_the_estop(base_url: str) -> None:
+    with ws(base_url, "/ws/teleop") as page:
+        me = next_of_type(page, "state")["you"]
+        body = {"active": True, "client": me}
+        assert httpx.post(base_url + "/api/emergency", json=body).status_code == 200
+        told = next_of_type(page, "state")
+        while not told["emergency"]:
+            told = next_of_type(page, "state")
+        assert told["emergency_source"] == f"page:{me}"
+        assert httpx.post(base_url + "/api/emergency", json={"active": False}).status_code == 200
+        while told["emergency"]:
+            told = next_of_type(page, "state")
+        assert told["emergency_source"] is None
+
+
 BAD_MESSAGES = ["not json", "[1, 2]", '{"linear": NaN, "angular": 0}', '{"linear": 1e400, '
                 '"angular": 0}', '{"linear": "fast", "angular": 0}', '{"linear": 0.1}',
                 '{"linear": 0.9, "angular": 0}', '{"type": "take_over", "x": 1}', "x" * 5000]
