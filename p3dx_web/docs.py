@@ -15,6 +15,11 @@ from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
+DOCS_CSP = ("default-src 'self'; script-src 'self' 'unsafe-inline'; "
+            "style-src 'self' 'unsafe-inline'; img-src 'self' data:; font-src 'self' data:; "
+            "connect-src 'self'; worker-src 'self' blob:")
+"""Keeps the browser from fetching anything outside (ReDoc's footer loads its logo from a
+CDN, for one): a robot's network has no outside, and a docs page must not try."""
 ASSETS_URL = "/docs-assets"
 ASSETS_DIR = Path(fastapi_offline.__file__).with_name("static")
 
@@ -85,18 +90,24 @@ def install_docs(app: FastAPI) -> None:
 
     @app.get("/docs", include_in_schema=False)
     async def swagger_ui() -> HTMLResponse:
-        return get_swagger_ui_html(
+        return _local_only(get_swagger_ui_html(
             openapi_url="/openapi.json", title=f"{title} — API",
             swagger_js_url=f"{ASSETS_URL}/swagger-ui-bundle.js",
             swagger_css_url=f"{ASSETS_URL}/swagger-ui.css",
             swagger_favicon_url=f"{ASSETS_URL}/favicon.png",
             swagger_ui_parameters={"validatorUrl": None},  # its default is an outside service
-        )
+        ))
 
     @app.get("/redoc", include_in_schema=False)
     async def redoc() -> HTMLResponse:
-        return get_redoc_html(
+        return _local_only(get_redoc_html(
             openapi_url="/openapi.json", title=f"{title} — API",
             redoc_js_url=f"{ASSETS_URL}/redoc.standalone.js",
             redoc_favicon_url=f"{ASSETS_URL}/favicon.png", with_google_fonts=False,
-        )
+        ))
+
+
+def _local_only(page: HTMLResponse) -> HTMLResponse:
+    """page, with the policy that keeps its scripts from reaching outside this server."""
+    page.headers["Content-Security-Policy"] = DOCS_CSP
+    return page

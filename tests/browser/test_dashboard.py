@@ -9,7 +9,7 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 import pytest
-from playwright.sync_api import Page
+from playwright.sync_api import Browser, Page, Route
 
 from tests.browser.browser_support import REPO, Server, wait_until
 
@@ -275,3 +275,29 @@ def test_screenshot_while_driving(driving: Page, server: Server, tmp_path: Path)
     header = path.read_bytes()[:24]
     assert header[:8] == b"\x89PNG\r\n\x1a\n"
     assert struct.unpack(">II", header[16:24]) == (1280, 800)
+
+
+@pytest.mark.parametrize(("path", "rendered"),
+                         [("/docs", ".opblock"), ("/redoc", "[data-section-id]")])
+def test_api_docs_render_offline(browser: Browser, server: Server, path: str,
+                                 rendered: str) -> None:
+    """Swagger UI and ReDoc render with every request kept on this server (none outside)."""
+    context = browser.new_context()
+    outside: list[str] = []
+    try:
+        page = context.new_page()
+
+        def keep_local(route: Route) -> None:
+            if urlsplit(route.request.url).netloc == urlsplit(server.base_url).netloc:
+                route.continue_()
+            else:
+                outside.append(route.request.url)
+                route.abort()
+
+        page.route("**/*", keep_local)
+        page.goto(server.base_url + path)
+        page.locator(rendered).first.wait_for(timeout=30_000)
+        assert "/ws/teleop" in page.content()  # the WebSocket docs are there too
+    finally:
+        context.close()
+    assert outside == []

@@ -92,7 +92,10 @@ def test_the_estop_names_the_dashboard_that_latched_it(client: TestClient) -> No
 
 def test_docs_and_redoc_load_nothing_from_outside(client: TestClient) -> None:
     for page in ("/docs", "/redoc"):
-        html = client.get(page).text
+        answer = client.get(page)
+        # ReDoc's footer would load its logo from a CDN: the policy keeps the browser local.
+        assert "img-src 'self' data:" in answer.headers["content-security-policy"]
+        html = answer.text
         assert not re.search(r"https?://", html), (page, html)
         assets = re.findall(r"""(?:src|href)=["']([^"']+)["']""", html)
         assets += re.findall(r"""url: ?['"]([^'"]+)['"]""", html)
