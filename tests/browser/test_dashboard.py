@@ -123,6 +123,31 @@ def test_during_an_estop_values_are_stale_and_the_command_is_zero(
     wait_until(lambda: age.text_content() == "", what="fresh values after the release")
 
 
+def test_the_page_names_estop_sources_and_why_it_cannot_drive(dashboard: Page) -> None:
+    said = dashboard.evaluate("""async () => {
+        const w = await import("./wording.js");
+        const mine = new Set(["abc"]);
+        const base = { teleopOpen: true, robotConnected: true, emergency: false, mode: "run" };
+        return {
+            page: w.emergencySourceText("page:abc", mine),
+            other: w.emergencySourceText("page:xyz", mine),
+            rest: w.emergencySourceText("api", mine),
+            board: w.emergencySourceText("firmware", mine),
+            none: w.emergencySourceText(null, mine),
+            config: w.driveBlocker({ ...base, mode: "config" }),
+            latched: w.driveBlocker({ ...base, emergency: true }),
+            nolink: w.driveBlocker({ ...base, robotConnected: false }),
+            can: w.driveBlocker(base),
+        };
+    }""")
+    assert said == {
+        "page": "this page", "other": "another dashboard", "rest": "a REST client",
+        "board": "the board (its watchdog or user button)", "none": "",
+        "config": "Config mode (press Run)", "latched": "e-stop latched",
+        "nolink": "no link to the robot", "can": "",
+    }
+
+
 def test_holding_w_drives_forward_and_release_stops(driving: Page, server: Server) -> None:
     start = server.pose()
     driving.keyboard.down("KeyW")
