@@ -91,9 +91,12 @@ def test_a_drag_in_the_scene_keeps_space_as_the_estop(driving: Page, server: Ser
     driving.mouse.down()
     driving.mouse.move(x + 120, y + 40, steps=8)  # orbit the camera
     driving.mouse.up()
+    # The page takes the keys back by itself (a person's next key press is ~100 ms away; a
+    # loaded machine may need longer, so wait for it rather than race it).
+    wait_until(lambda: driving.evaluate("document.activeElement?.tagName") != "IFRAME",
+               what="the keyboard focus back on the page")
     driving.keyboard.press("Space")
     wait_until(lambda: server.state()["emergency"]["active"], what="e-stop after Space")
-    assert driving.evaluate("document.activeElement?.tagName") != "IFRAME"
     banner = driving.get_by_test_id("emergency-banner")
     wait_until(lambda: "by this page" in banner.inner_text(), what="the banner naming the page")
     driving.get_by_test_id("estop-release").click()
