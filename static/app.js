@@ -216,6 +216,10 @@ async function pollState() {
   if (!result.ok || !result.body) return;
   const body = result.body;
   state.mode = body.mode ?? state.mode;
+  if (state.link === null && Array.isArray(body.link?.events)) {
+    // The board's recent events from before this page opened (newer ones come over the WS).
+    for (const event of body.link.events) events.add("board", boardEventText(event), event.stamp);
+  }
   state.link = body.link ?? null;
   if (body.emergency && typeof body.emergency === "object") {
     state.emergency = Boolean(body.emergency.active);

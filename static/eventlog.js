@@ -8,12 +8,14 @@ export class EventLog {
     this.max = max;
   }
 
-  /** Add one entry (kind: "link", "mode", "estop", "refusal", "board", "driver"); returns it. */
-  add(kind, text) {
+  /** Add one entry (kind: "link", "mode", "estop", "refusal", "board", "driver"), at the Unix
+   * time stampS (s; now when left out); returns it. */
+  add(kind, text, stampS = null) {
     const item = document.createElement("li");
     item.dataset.kind = kind;
     const time = document.createElement("time");
-    time.textContent = new Date().toLocaleTimeString([], { hour12: false });
+    const when = stampS === null ? new Date() : new Date(stampS * 1000);
+    time.textContent = when.toLocaleTimeString([], { hour12: false });
     const body = document.createElement("span");
     body.textContent = text;
     item.append(time, body);
