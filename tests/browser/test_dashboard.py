@@ -127,8 +127,11 @@ def test_during_an_estop_values_are_stale_and_the_command_is_zero(
 
 
 def test_the_page_names_estop_sources_and_why_it_cannot_drive(dashboard: Page) -> None:
+    """The page's words (wording.js, eventlog.js) for what the browser run cannot provoke:
+    another dashboard, the board's watchdog, a fault pin, a lost link."""
     said = dashboard.evaluate("""async () => {
         const w = await import("./wording.js");
+        const log = await import("./eventlog.js");
         const mine = new Set(["abc"]);
         const base = { teleopOpen: true, robotConnected: true, emergency: false, mode: "run" };
         return {
@@ -141,6 +144,12 @@ def test_the_page_names_estop_sources_and_why_it_cannot_drive(dashboard: Page) -
             latched: w.driveBlocker({ ...base, emergency: true }),
             nolink: w.driveBlocker({ ...base, robotConnected: false }),
             can: w.driveBlocker(base),
+            fault: log.boardEventText({ kind: "fault_pin", result: "Error_FaultPinTriggered" }),
+            changes: log.stateChanges(
+                { connected: true, stalled: false, mode: "run", emergency: false, driver: "a" },
+                { connected: false, stalled: false, mode: "unknown", emergency: true,
+                  driver: "a", you: "a" },
+                () => " by the board"),
         };
     }""")
     assert said == {
@@ -148,6 +157,9 @@ def test_the_page_names_estop_sources_and_why_it_cannot_drive(dashboard: Page) -
         "board": "the board (its watchdog or user button)", "none": "",
         "config": "Config mode (press Run)", "latched": "e-stop latched",
         "nolink": "no link to the robot", "can": "",
+        "fault": "Board: motor driver fault pin (Error_FaultPinTriggered)",
+        "changes": [["link", "Robot link down"], ["mode", "Mode run → unknown"],
+                    ["estop", "E-stop latched by the board"]],
     }
 
 
