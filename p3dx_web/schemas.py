@@ -18,7 +18,6 @@ F32_MAX = 3.4028234663852886e38
 U32_MAX = 2**32 - 1
 
 
-
 def _fits_float32(value: float) -> float:
     """value, if a float32 can hold it (one plain message instead of a 39-digit bound)."""
     if abs(value) > F32_MAX:
