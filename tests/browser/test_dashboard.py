@@ -77,6 +77,7 @@ def test_config_forms_work_in_config_and_pressing_run_shows_no_error(
     # Demo mode: the page says what the red ghost in the scene is.
     assert "demo only" in dashboard.get_by_test_id("scene-legend").inner_text()
     dashboard.get_by_test_id("config-pid").locator("summary").click()
+    dashboard.evaluate("document.querySelector('.panel').scrollTop = 0")
 
 
 def test_a_drag_in_the_scene_keeps_space_as_the_estop(driving: Page, server: Server) -> None:
@@ -174,6 +175,7 @@ def test_holding_w_drives_forward_and_release_stops(driving: Page, server: Serve
 
 
 def test_joystick_drag_turns_the_robot(driving: Page, server: Server) -> None:
+    driving.get_by_test_id("joystick").scroll_into_view_if_needed()  # the panel scrolls
     box = driving.get_by_test_id("joystick").bounding_box()
     assert box is not None
     centre_x, centre_y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
