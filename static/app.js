@@ -1,12 +1,15 @@
 // The dashboard: wires server state, teleop inputs, e-stop, mode, telemetry and config forms.
 
 import { ReconnectingSocket, accessToken, callApi, describeResult } from "./api.js";
-import { setupConfigForms } from "./config.js";
+import { setupConfigForms, updateConfigForms } from "./config.js";
+import { EventLog, boardEventText, stateChanges } from "./eventlog.js";
+import { SceneFocusGuard } from "./focus.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
 import { KeyboardInput } from "./keyboard.js";
 import { TeleopSender } from "./teleop.js";
 import { TelemetryView } from "./telemetry.js";
+import { driveBlocker, driveHint, emergencySourceText, sceneUrl } from "./wording.js";
 
 const $ = (testid) => document.querySelector(`[data-testid="${testid}"]`);
 
@@ -18,21 +21,32 @@ const state = {
   emergencySource: null,
   driver: null,
   you: null,
+  myIds: new Set(),
   youDrive: false,
+  stalled: false,
   robotConnected: false,
   teleopOpen: false,
   odometryOpen: false,
   link: null,
   framesPerSecond: null,
+  sceneHasKeys: false,
+  lastSentWasZero: true,
 };
+
+const events = new EventLog($("event-list"));
+let lastTeleopState = null;
+let estopEntry = null;
 
 const teleopSocket = new ReconnectingSocket("/ws/teleop", {
   onOpen: () => {
     state.teleopOpen = true;
+    events.add("link", "Connected to the server");
     render();
   },
   onClose: () => {
+    if (state.teleopOpen) events.add("link", "Lost the server — reconnecting");
     state.teleopOpen = false;
+    lastTeleopState = null;
     sender.stop({ sendZero: false });
     render();
   },
@@ -61,10 +75,17 @@ const sender = new TeleopSender(teleopSocket, {
     return { linear, angular: Math.min(maxAngular, (maxAngular * linear) / maxLinear) };
   },
   onSend: (command) => {
+    state.lastSentWasZero = command.linear === 0 && command.angular === 0;
     $("command-readout").textContent =
       `${command.linear.toFixed(2)} m/s · ${command.angular.toFixed(2)} rad/s`;
   },
 });
+
+/** Stop this page's inputs; a zero goes out only if this page could drive (anything else is
+ * refused by the server, and would come back as an error for the page's own housekeeping). */
+function stopDriving() {
+  sender.stop({ sendZero: canDrive() });
+}
 
 new KeyboardInput(sender, { onEmergency: engageEmergency });
 new JoystickInput(sender, $("joystick"), $("joystick").querySelector(".knob"));
@@ -72,14 +93,23 @@ new GamepadInput(sender, { onStatus: (text) => ($("gamepad-status").textContent 
 
 // Stop at once whenever the operator may have lost sight of the page.
 window.addEventListener("blur", () => {
-  sender.stop();
+  stopDriving();
   render();
 });
 window.addEventListener("focus", () => render());
 document.addEventListener("visibilitychange", () => {
-  if (document.visibilityState === "hidden") sender.stop();
+  if (document.visibilityState === "hidden") stopDriving();
 });
-window.addEventListener("pagehide", () => sender.stop());
+window.addEventListener("pagehide", () => stopDriving());
+
+// A click or drag in the 3D scene must not take the keyboard (and Space) away from the page.
+new SceneFocusGuard($("viser-frame"), $("focus-sink"), {
+  onChange: (sceneHasKeys) => {
+    if (state.sceneHasKeys === sceneHasKeys) return;
+    state.sceneHasKeys = sceneHasKeys;
+    render();
+  },
+});
 
 function onTeleopMessage(message) {
   if (message.type === "state") {
@@ -87,13 +117,40 @@ function onTeleopMessage(message) {
     state.emergency = Boolean(message.emergency);
     state.driver = message.driver ?? null;
     state.you = message.you ?? null;
+    if (state.you) state.myIds.add(state.you);
     state.youDrive = Boolean(message.you_drive);
     state.robotConnected = Boolean(message.connected);
+    state.stalled = Boolean(message.stalled);
+    if ("emergency_source" in message) state.emergencySource = message.emergency_source;
+    logStateChanges(message);
     if (!canDrive()) sender.stop({ sendZero: false });
     render();
   } else if (message.type === "error") {
-    showMessage(message.message ?? "refused");
+    // A refused zero is the page's own housekeeping (stopping while not allowed to drive):
+    // nothing the operator has to know about.
+    if (state.lastSentWasZero) return;
+    const text = message.message ?? "refused";
+    events.add("refusal", `Refused: ${text}`);
+    showMessage(text);
+  } else if (message.type === "event") {
+    events.add("board", boardEventText(message));
   }
+}
+
+/** Put what changed since the last state message in the event list. */
+function logStateChanges(message) {
+  const next = {
+    connected: state.robotConnected, stalled: state.stalled, mode: state.mode,
+    emergency: state.emergency, driver: state.driver, you: state.you,
+  };
+  for (const [kind, text] of stateChanges(lastTeleopState, next, emergencySourceSuffix)) {
+    const entry = events.add(kind, text);
+    if (kind === "estop" && state.emergency) {
+      estopEntry = entry;
+      if (!("emergency_source" in message)) pollState(); // the source comes with the state
+    }
+  }
+  lastTeleopState = next;
 }
 
 let messageTimer = null;
@@ -106,27 +163,43 @@ function showMessage(text) {
   messageTimer = setTimeout(() => (toast.hidden = true), 4000);
 }
 
+/** This page's id for the server (so the e-stop banner can say "this page"). */
+function clientField() {
+  return state.you ? { client: state.you } : {};
+}
+
 async function engageEmergency() {
   sender.stop();
   state.emergency = true;
   render();
-  const result = await callApi("POST", "/api/emergency", { active: true });
-  if (!result.ok) showMessage(`E-stop: ${describeResult(result)}`);
+  const result = await callApi("POST", "/api/emergency", { active: true, ...clientField() });
+  if (!result.ok) refused(`E-stop: ${describeResult(result)}`);
   pollState();
 }
 
 async function releaseEmergency() {
-  const result = await callApi("POST", "/api/emergency", { active: false });
-  if (!result.ok) showMessage(`Release: ${describeResult(result)}`);
+  const result = await callApi("POST", "/api/emergency", { active: false, ...clientField() });
+  if (!result.ok) refused(`Release: ${describeResult(result)}`);
   pollState();
 }
 
 async function requestMode(mode) {
-  sender.stop();
+  stopDriving();
   if (state.mode === mode) return;
   const result = await callApi("POST", "/api/mode", { mode });
-  if (!result.ok) showMessage(`Mode ${mode}: ${describeResult(result)}`);
+  if (!result.ok) refused(`Mode ${mode}: ${describeResult(result)}`);
   pollState();
+}
+
+/** A refused action of the operator's: a toast and an entry in the event list. */
+function refused(text) {
+  events.add("refusal", text);
+  showMessage(text);
+}
+
+function emergencySourceSuffix() {
+  const text = emergencySourceText(state.emergencySource, state.myIds);
+  return text ? ` by ${text}` : "";
 }
 
 $("estop").addEventListener("click", engageEmergency);
@@ -143,10 +216,18 @@ async function pollState() {
   if (!result.ok || !result.body) return;
   const body = result.body;
   state.mode = body.mode ?? state.mode;
+  if (state.link === null && Array.isArray(body.link?.events)) {
+    // The board's recent events from before this page opened (newer ones come over the WS).
+    for (const event of body.link.events) events.add("board", boardEventText(event), event.stamp);
+  }
   state.link = body.link ?? null;
   if (body.emergency && typeof body.emergency === "object") {
     state.emergency = Boolean(body.emergency.active);
     state.emergencySource = body.emergency.source ?? null;
+    if (estopEntry && state.emergency) {
+      events.update(estopEntry, `E-stop latched${emergencySourceSuffix()}`);
+    }
+    if (!state.emergency) estopEntry = null;
   }
   if (state.link) {
     state.robotConnected = Boolean(state.link.connected);
@@ -160,7 +241,11 @@ async function pollState() {
   render();
 }
 
-const telemetry = new TelemetryView($);
+// Stale after a few poll periods without a status answer (at least half a second: the page
+// draws at 20 Hz and a loaded machine delays messages).
+const telemetry = new TelemetryView($, {
+  staleAfterS: () => Math.max(0.5, 5 / (state.info?.poll_hz ?? 50)),
+});
 
 new ReconnectingSocket("/ws/odometry", {
   onOpen: () => {
@@ -192,8 +277,8 @@ function render() {
     : "Robot link down — the server is reconnecting to the robot…";
   const emergencyBanner = $("emergency-banner");
   emergencyBanner.hidden = !state.emergency;
-  const source = state.emergencySource ? ` (${state.emergencySource})` : "";
-  emergencyBanner.textContent = `EMERGENCY STOP latched${source} — press Release to continue`;
+  emergencyBanner.textContent =
+    `EMERGENCY STOP latched${emergencySourceSuffix()} — press Release to continue`;
   $("estop").classList.toggle("latched", state.emergency);
   $("estop").querySelector(".estop-main").textContent = state.emergency ? "STOPPED" : "E-STOP";
   $("estop-release").disabled = !state.emergency;
@@ -204,17 +289,26 @@ function render() {
     button.classList.toggle("selected", button.dataset.mode === state.mode);
   }
   const othersDrive = state.driver !== null && !state.youDrive;
+  const blocker = driveBlocker(state);
   $("driver-status").querySelector(".driver-text").textContent = !state.teleopOpen
-    ? "Offline"
+    ? "Offline — not connected to the server"
     : othersDrive
       ? "Viewer — another client drives"
-      : state.youDrive
-        ? "You are driving"
-        : "Nobody drives — you can";
-  $("driver-status").dataset.role = !state.teleopOpen ? "offline" : othersDrive ? "viewer" : "driver";
+      : blocker
+        ? `Not driving — ${blocker}`
+        : "You are driving";
+  const role = !state.teleopOpen ? "offline" : othersDrive ? "viewer" : blocker ? "blocked" : "driver";
+  $("driver-status").dataset.role = role;
+  $("driver-status").dataset.seat = !state.teleopOpen ? "none" : othersDrive ? "other" : "yours";
   $("take-over").hidden = !othersDrive || !state.teleopOpen;
+  if (state.emergency) {
+    $("command-readout").textContent = "0.00 m/s · 0.00 rad/s (e-stop)";
+  } else if ($("command-readout").textContent.endsWith("(e-stop)")) {
+    $("command-readout").textContent = "0.00 m/s · 0.00 rad/s";
+  }
+  updateConfigForms(document, state.mode, $("config-note"));
 
-  $("mode-hint").textContent = driveHint();
+  $("mode-hint").textContent = driveHint(state);
   $("mode-hint").hidden = $("mode-hint").textContent === "";
   $("speed-value").textContent = `${Number(speedSlider.value).toFixed(2)} m/s`;
 
@@ -226,35 +320,6 @@ function render() {
     $("link-rtt").textContent = Number.isFinite(link.rtt_ms) ? link.rtt_ms.toFixed(1) : "–";
     $("link-url").textContent = link.url ?? "";
   }
-}
-
-/** What keeps the operator from driving right now, in words (empty when they can). */
-function driveHint() {
-  if (!state.teleopOpen) return "Disconnected from the server";
-  if (!state.robotConnected) return "No link to the robot";
-  if (state.emergency) return ""; // the emergency banner says it
-  if (state.mode === "config") return "Config mode — switch to Run to drive";
-  if (state.mode !== "run") return `Mode ${state.mode} — switch to Run to drive`;
-  if (state.driver !== null && !state.youDrive) return "Another client drives — Take over";
-  if (!document.hasFocus()) return "Keyboard paused — click the panel to drive with the keys";
-  return "";
-}
-
-const LOOPBACK_NAMES = ["127.0.0.1", "localhost"];
-
-/**
- * The URL to embed the viser scene from. On loopback the scene gets the other loopback name
- * than the page (127.0.0.1 ↔ localhost): a different site, so the browser renders it in its
- * own process and its software-WebGL load cannot starve this page's teleop timers.
- */
-function sceneUrl(viserUrl) {
-  const url = new URL(viserUrl, window.location.href);
-  const page = window.location.hostname;
-  if (url.hostname === "0.0.0.0" || url.hostname === "[::]") url.hostname = page;
-  if (LOOPBACK_NAMES.includes(page) && LOOPBACK_NAMES.includes(url.hostname)) {
-    url.hostname = page === "localhost" ? "127.0.0.1" : "localhost";
-  }
-  return url.toString();
 }
 
 /** Load /api/info (retrying until the server answers), then embed the 3D scene. */
@@ -273,6 +338,7 @@ async function loadInfo() {
   }
   if (state.info.viser_url) $("viser-frame").src = sceneUrl(state.info.viser_url);
   const demo = state.info.demo ? " · demo (emulated robot)" : "";
+  $("scene-legend").hidden = !(state.info.demo && state.info.viser_url);
   $("about").textContent = `p3dx-web ${state.info.version ?? ""}${demo} · poll ${state.info.poll_hz ?? "?"} Hz`;
   if (state.info.token_required && !accessToken()) {
     showMessage("This server needs an access token: open the page with ?token=…");
