@@ -29,16 +29,19 @@ ODOMETRY_COLOURS = {"body": (40, 90, 200), "wheel": (35, 35, 35), "heading": (25
 TRUTH_COLOURS = {"body": (230, 60, 60), "wheel": (120, 30, 30), "heading": (230, 60, 60)}
 ODOMETRY_TRAIL_COLOUR = (30, 120, 255)
 TRUTH_TRAIL_COLOUR = (230, 60, 60)
-FIRMWARE_TRAIL_COLOUR = (240, 200, 40)
+FIRMWARE_TRAIL_COLOUR = (255, 150, 0)
 """The board's own pose estimate (off by default): what the firmware believes."""
 TRUTH_OPACITY = 0.35
 INITIAL_CAMERA_OFFSET = (-1.1, -1.1, 1.0)
 """m from the robot, behind and to its right: about 1.8 m away, so two seconds of driving at
 half speed (0.75 m) spans about half the view instead of a few pixels."""
 TRUTH_LABEL = "true pose (demo)"
-LEGEND = ("**Blue robot**: where the odometry says it is.  \n"
+LEGEND = ("**Blue robot**: where the odometry says it is (the server's own estimate, from the "
+          "wheel ticks).  \n"
           "**Red ghost** (demo only): where the emulated robot really is; the gap between "
-          "them is odometry drift, which a real robot has too but cannot show.")
+          "them is odometry drift, which a real robot has too but cannot show.  \n"
+          "**Amber trail** (\"Show board's estimate\"): what the board itself believes; it "
+          "misses every slow turn.")
 
 
 def add_robot_model(
@@ -154,7 +157,7 @@ class RobotScene:
                       z=0.004, thickness=0.015))
         self.firmware = _TrackedPose(
             None, TrailView(server, "/firmware/trail", FIRMWARE_TRAIL_COLOUR, trail_factory(),
-                            z=0.002, thickness=0.01))
+                            z=0.002, thickness=0.02))
         self._firmware_visible = False
         self.firmware.trail_view.root.visible = False
         self.truth: _TrackedPose | None = None
