@@ -49,15 +49,16 @@ class AnswerLog:
 
 @dataclass
 class PoseLog:
-    """A bus listener: the (x, y) of every odometry message."""
+    """A bus listener: the board's (x, y) in every odometry message (`firmware`: what the
+    board sent; `pose` is the server's own estimate)."""
 
     poses: list[tuple[float, float]]
     accepts: tuple[type[events.Event], ...] = (events.Odometry,)
 
     def on_event(self, event: events.Event) -> None:
-        """Log the message's position."""
+        """Log the board's position as the message carries it."""
         assert isinstance(event, events.Odometry)
-        pose = event.message["pose"]
+        pose = event.message["firmware"]
         self.poses.append((pose["x"], pose["y"]))
 
     def stop(self) -> None:
