@@ -21,7 +21,7 @@ from .deps import EXCEPTION_HANDLERS
 from .link import RobotLink
 from .profile import DEMO_PROFILE_PATH, load_requests
 from .robot import RobotController
-from .routers import config, control, state
+from .routers import config, control, demo, state
 from .settings import Settings
 from .ws import TeleopHub
 from .ws import router as ws_router
@@ -73,6 +73,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(state.router)
     app.include_router(config.router)
     app.include_router(control.router)
+    app.include_router(demo.router)
     app.include_router(ws_router)
     page = static_dir()
     if page is not None:

@@ -13,6 +13,7 @@ from pydantic import ValidationError
 
 from .access import generate_token, is_loopback_host
 from .app import create_app
+from .logs import configure_logging
 from .profile import ProfileError, load_requests
 from .serving import bound_port, uvicorn_config
 from .settings import Settings
@@ -32,12 +33,18 @@ def build_parser() -> argparse.ArgumentParser:
                         help="do not start the 3D scene")
     parser.add_argument("--poll-hz", type=float, help="status poll rate (default 50)")
     parser.add_argument("--crc", choices=["on", "off"], help="send real CRCs (default on)")
-    parser.add_argument("--profile", help="TOML profile pushed when the link comes up in Config")
+    parser.add_argument("--firmware", choices=["stock", "fixed"],
+                        help="stock (default): the board cannot leave Run without a reset, so "
+                             "the server refuses Run → Config; fixed: a patched board")
+    parser.add_argument("--profile", help="TOML profile pushed whenever the board is next seen "
+                                          "in Config (link up, power cycle, leaving Emergency)")
     parser.add_argument("--command-timeout", type=float, help="s a command holds (default 0.5)")
     parser.add_argument("--max-linear", type=float, help="m/s (default 0.75, at most 1.2)")
     parser.add_argument("--max-angular", type=float, help="rad/s (default 2.0, at most 5.2)")
     parser.add_argument("--max-linear-accel", type=float, help="m/s² (default 1.0)")
     parser.add_argument("--max-angular-accel", type=float, help="rad/s² (default 3.0)")
+    parser.add_argument("--log-level", choices=["debug", "info", "warning", "error"],
+                        help="what the terminal log shows (default info)")
     parser.add_argument("--token", help="required on changing requests (P3DX_TOKEN)")
     parser.add_argument("--private", action="store_true", help="reads need the token too")
     parser.add_argument("--allow-origin", action="append", help="another trusted page origin")
@@ -90,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
                              for e in exc.errors())
         print(f"p3dx-web: bad settings: {messages}", file=sys.stderr)
         return 2
+    configure_logging(settings.log_level.upper())
     signal.signal(signal.SIGTERM, _exit_cleanly)
     try:
         if settings.profile is not None:

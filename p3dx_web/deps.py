@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
 from typing import Annotated, Any
 
@@ -15,16 +16,20 @@ from protocol import Response, Result
 from protocol import result_name as protocol_result_name
 
 from .link import LinkClosed, LinkTimeout
+from .logs import RepeatLimiter
 from .robot import CommandRefused, RobotController
 from .settings import Settings
 
+_refusals = RepeatLimiter(logging.getLogger("p3dx_web.api"))
+
 
 class FirmwareRefused(Exception):
-    """The firmware answered something other than Ok (→ 409 with its result)."""
+    """The firmware answered something other than Ok (→ 409 with its result, and detail)."""
 
-    def __init__(self, answer: Response) -> None:
+    def __init__(self, answer: Response, detail: str | None = None) -> None:
         super().__init__(result_name(answer))
         self.answer = answer
+        self.detail = detail
 
 
 def result_name(answer: Response) -> str:
@@ -37,10 +42,10 @@ def result_body(answer: Response) -> dict[str, str | int]:
     return {"result": result_name(answer), "code": int(answer.result)}
 
 
-def ok_or_raise(answer: Response) -> Response:
-    """Return answer if the firmware said Ok, else raise FirmwareRefused."""
+def ok_or_raise(answer: Response, detail: str | None = None) -> Response:
+    """Return answer if the firmware said Ok, else raise FirmwareRefused (with detail)."""
     if answer.result != Result.Ok:
-        raise FirmwareRefused(answer)
+        raise FirmwareRefused(answer, detail)
     return answer
 
 
@@ -63,13 +68,19 @@ AppSettings = Annotated[Settings, Depends(get_settings)]
 async def on_firmware_refused(_: Request, exc: Exception) -> JSONResponse:
     """409 with the firmware's result."""
     assert isinstance(exc, FirmwareRefused)
-    return JSONResponse(result_body(exc.answer), status_code=409)
+    body: dict[str, Any] = result_body(exc.answer)
+    if exc.detail:
+        body["detail"] = exc.detail
+    _refusals.log(logging.INFO, f"fw:{body['result']}", "the firmware refused a request: %s",
+                  body["result"])
+    return JSONResponse(body, status_code=409)
 
 
 async def on_command_refused(_: Request, exc: Exception) -> JSONResponse:
     """409: the server refused before the wire (nothing was sent)."""
     body = {"result": Result.Error_Command_NotAvailable.name,
             "code": int(Result.Error_Command_NotAvailable), "detail": str(exc), "sent": False}
+    _refusals.log(logging.INFO, f"server:{exc}", "refused before the wire: %s", exc)
     return JSONResponse(body, status_code=409)
 
 

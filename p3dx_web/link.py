@@ -2,27 +2,28 @@
 
 Errors (in `wire.py`): `LinkError` → `LinkClosed` (port down, 503), `LinkTimeout` (504).
 
-What goes out next, in order: emergency requests; mode and config requests; the latest
-velocity (one slot, newer replaces older); the poll at `poll_hz` (Run_SetVelocity from the
-velocity provider while it has something to send in Run, Run_GetStatus otherwise, the zero
-probe while the mode is unknown). Mode follow-ups (see `mode.py`) go out right after the
-answer that calls for them, before anything else. Timeouts, late bytes, UART-error retries
-and realigning the board's 41-byte window are `wire.FramedPort`'s job. If the port fails, pending
+What goes out next is `link_queue.LinkQueue`'s order (emergency, mode/config, latest velocity,
+poll). Mode follow-ups (`mode.py`) go out right after the answer that calls for them: the zero,
+the Config probe, the profile (pushed whenever the board is next seen in Config after link-up,
+a re-learn or a power cycle), and Emergency_Begin when the board left Run by itself (the
+e-stop is then latched). After an unsolicited UART-error frame in Run a zero goes out (the
+firmware stops the motors for one control tick only). Timeouts, UART-error retries and
+realigning the board's window are `wire.FramedPort`'s job. If the port fails, pending
 requests fail with `LinkClosed` and the port is reopened with backoff; on the way back up the
-link learns the mode by probing, zero first (and Emergency_Begin first if the e-stop is latched).
-The same re-learning follows a stall (the board fell silent, then spoke again: it may have reset).
-Unsolicited frames (fault pin, UART errors) become `LinkEvent`s for the event listeners.
+link learns the mode by probing, zero first (Emergency_Begin first if the e-stop is latched).
+The same re-learning follows a stall (the board may have reset) and a `run_on_link` action.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future
-from dataclasses import dataclass, field
+from typing import Any
 
 import serial
 
@@ -30,6 +31,7 @@ from protocol import (
     DEFAULT_LED,
     ConfigLed,
     EmergencyBegin,
+    MessageType,
     Request,
     Response,
     Result,
@@ -38,22 +40,17 @@ from protocol import (
 )
 
 from .command import Twist
+from .link_queue import Job, LinkQueue, fail
+from .logs import RepeatLimiter, os_reason
 from .mode import STATUS_TYPES, Followup, ModeTracker, RobotMode
 from .wire import FramedPort, LinkClosed, LinkError, LinkEvent, LinkStats, LinkTimeout
 
 __all__ = ["LinkClosed", "LinkError", "LinkEvent", "LinkStats", "LinkTimeout", "RobotLink"]
 
 RECENT_EVENTS = 20
+log = logging.getLogger(__name__)
 
-
-@dataclass
-class _Job:
-    request: Request
-    futures: list[Future[Response]] = field(default_factory=list)
-    retries: int = 0
-
-
-OdometryListener = Callable[[Response, float], None]
+OdometryListener = Callable[[Response, float, bool], None]
 ResultListener = Callable[[Request, Response], None]
 VelocityProvider = Callable[[float], Twist | None]
 
@@ -73,10 +70,11 @@ class RobotLink:
     ) -> None:
         self.url = url
         self._baudrate = baudrate
-        self._period = 1.0 / poll_hz
         self._crc = crc
         self._timeout = transaction_timeout
         self.profile = list(profile or [])
+        self.profile_pending = False
+        """The profile is to be pushed when the board is next seen in Config."""
         self.stats = LinkStats()
         self.tracker = ModeTracker()
         self.connected = False
@@ -84,18 +82,18 @@ class RobotLink:
         """True once the link-up sequence (e-stop, zero probe, profile) has run."""
         self.estop_latched = False
         self.probe_led = DEFAULT_LED
+        self.first_status = True
+        """The next status answer is the first since link-up: its delta_millis means nothing."""
         self._wire: FramedPort | None = None
-        self._cond = threading.Condition()
-        self._urgent: deque[_Job] = deque()
-        self._requests: deque[_Job] = deque()
-        self._velocity: _Job | None = None
-        self._next_poll = 0.0
-        self._paused = False
-        self._stopping = False
+        self._queue = LinkQueue(1.0 / poll_hz)
+        self._zero_after_event = False
+        self._repeats = RepeatLimiter(log)
         self.velocity_provider: VelocityProvider | None = None
         self.velocity_unconfirmed: Callable[[], None] | None = None
         """Called when a SetVelocity drew no Ok (lost, UART error, refused): a zero that was
         meant to stop the robot must go out again, not count as sent."""
+        self.estop_requested: Callable[[str], None] | None = None
+        """Called (link thread) with the reason when the link latched the e-stop by itself."""
         self._odometry_listeners: list[OdometryListener] = []
         self._result_listeners: list[ResultListener] = []
         self._state_listeners: list[Callable[[], None]] = []
@@ -110,7 +108,8 @@ class RobotLink:
         return self.tracker.mode
 
     def add_odometry_listener(self, listener: OdometryListener) -> None:
-        """Call listener(status, unix_stamp) from the link thread for every status answer."""
+        """Call listener(status, unix_stamp, first) (link thread) for every status answer;
+        first: the first since link-up, whose delta_millis counts from the board's reset."""
         self._odometry_listeners.append(listener)
 
     def add_result_listener(self, listener: ResultListener) -> None:
@@ -131,72 +130,64 @@ class RobotLink:
 
     def close(self) -> None:
         """Command zero if in Run, close the port, end the thread."""
-        with self._cond:
-            self._stopping = True
-            self._cond.notify_all()
+        self._queue.stop()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
 
     def drop_velocity(self) -> None:
         """Forget an unsent velocity (e-stop, mode change): it must never go out late."""
-        with self._cond:
-            job, self._velocity = self._velocity, None
-        if job is not None:
-            _fail(job, LinkClosed("dropped: e-stop latched or mode changed"))
+        self._queue.drop_velocity("dropped: e-stop latched or mode changed")
 
     def pause(self, paused: bool = True) -> None:
         """Hold (or resume) all traffic: nothing is sent while paused, not even polls."""
-        with self._cond:
-            self._paused = paused
-            self._cond.notify_all()
+        self._queue.pause(paused)
 
     def submit(self, request: Request, *, urgent: bool = False) -> Future[Response]:
         """Queue request (urgent: ahead of everything); the future gets the board's answer."""
-        job = _Job(request, [Future()])
-        with self._cond:
-            if not self.connected or self._stopping:
-                job.futures[0].set_exception(LinkClosed(f"serial link {self.url} is down"))
-                return job.futures[0]
-            (self._urgent if urgent else self._requests).append(job)
-            self._cond.notify_all()
+        job = Job(request, [Future()])
+        self._queue.put(job, urgent=urgent, why_not=f"serial link {self.url} is down")
+        return job.futures[0]
+
+    def run_on_link(self, action: Callable[[], Any]) -> Future[Any]:
+        """Run action on the link thread between requests, then re-learn the mode afresh
+        (the demo's power cycle: nothing may go out while the board is being reset)."""
+        job = Job(RunGetStatus(), [Future()], action=action)
+        self._queue.put(job, urgent=True, why_not=f"serial link {self.url} is down")
         return job.futures[0]
 
     def set_velocity(self, twist: Twist) -> Future[Response]:
         """Put twist in the velocity slot (replacing an unsent one); it goes out next free slot."""
-        future: Future[Response] = Future()
-        with self._cond:
-            if not self.connected or self._stopping:
-                future.set_exception(LinkClosed(f"serial link {self.url} is down"))
-                return future
-            old = self._velocity.futures if self._velocity else []
-            self._velocity = _Job(RunSetVelocity(twist.linear, twist.angular), [*old, future])
-            self._cond.notify_all()
-        return future
+        return self._queue.put_velocity(twist, f"serial link {self.url} is down")
 
     # ---- the link thread ----
 
     def _run(self) -> None:
         backoff = 0.05
-        while not self._stopping:
+        while not self._queue.stopping:
             if self._wire is None:
                 if not self._open():
                     self.stats.open_failures += 1
-                    with self._cond:
-                        self._cond.wait(backoff)
+                    self._queue.wait(backoff)
                     backoff = min(backoff * 2.0, 1.0)
                     continue
                 backoff = 0.05
             try:
                 if not self.connected:
                     self._link_up()
-                job = self._next_job()
-                if job is not None:
-                    stalled = self.stats.stalled
-                    self._execute(job)
-                    if self._wire is not None and self._wire.recovered:
-                        self._learn_mode()
-                    elif self.stats.stalled != stalled:
-                        self._notify_state()
+                job = self._queue.next_job(self._velocity_allowed, self._poll_job)
+                if job is None:
+                    continue
+                if job.action is not None:
+                    self._run_action(job)
+                    continue
+                stalled = self.stats.stalled
+                self._execute(job)
+                if self._wire is not None and self._wire.recovered:
+                    log.info("the board answers again after a stall; re-learning its mode")
+                    self._learn_mode()
+                elif self.stats.stalled != stalled:
+                    log.warning("the board on %s stopped answering (stalled)", self.url)
+                    self._notify_state()
             except (serial.SerialException, OSError) as exc:
                 self._link_down(exc)
         self._shutdown()
@@ -206,15 +197,21 @@ class RobotLink:
             port = serial.serial_for_url(
                 self.url, baudrate=self._baudrate, timeout=0.005, write_timeout=1.0
             )
-        except (serial.SerialException, OSError, ValueError):
+        except (serial.SerialException, OSError, ValueError) as exc:
+            self._repeats.log(logging.WARNING, "open", "cannot open %s: %s (retrying)",
+                              self.url, os_reason(exc))
             return False
+        self._repeats.forget("open")
         self._wire = FramedPort(port, crc=self._crc, timeout=self._timeout, stats=self.stats,
                                 on_event=self._on_unsolicited)
         return True
 
     def _link_up(self) -> None:
-        with self._cond:
+        with self._queue.cond:
             self.connected = True
+            self._queue.accepting = True
+        again = f" (reconnect {self.stats.reconnects})" if self.stats.reconnects else ""
+        log.info("link up on %s%s", self.url, again)
         self._learn_mode()
 
     def _learn_mode(self) -> None:
@@ -222,41 +219,40 @@ class RobotLink:
         if self._wire is not None:
             self._wire.recovered = False
         self.tracker.reset()
+        self.profile_pending = bool(self.profile)
+        self.first_status = True
         self._notify_state()
         if self.estop_latched:
-            self._execute(_Job(EmergencyBegin()))
-        self._execute(_Job(RunSetVelocity(0.0, 0.0)))
+            self._execute(Job(EmergencyBegin()))
+        self._execute(Job(RunSetVelocity(0.0, 0.0)))
         self.ready = True
-        self._next_poll = time.monotonic() + self._period
+        self._queue.next_poll = time.monotonic() + self._queue.period
+
+    def _run_action(self, job: Job) -> None:
+        assert job.action is not None
+        try:
+            result = job.action()
+        except Exception as exc:  # the action's failure is the caller's to report
+            job.futures[0].set_exception(exc)
+            return
+        self._learn_mode()
+        job.futures[0].set_result(result)
 
     def _link_down(self, exc: BaseException) -> None:
         wire, self._wire = self._wire, None
         if wire is not None:
             wire.close()
-        with self._cond:
-            was_connected = self.connected
-            self.connected = self.ready = False
-            jobs = [*self._urgent, *self._requests]
-            if self._velocity:
-                jobs.append(self._velocity)
-            self._urgent.clear()
-            self._requests.clear()
-            self._velocity = None
-        for job in jobs:
-            _fail(job, LinkClosed(f"serial link {self.url} went down: {exc}"))
+        was_connected = self.connected
+        self.connected = self.ready = False
+        self._queue.close(LinkClosed(f"serial link {self.url} went down: {exc}"))
         self.tracker.reset()
         if was_connected:
+            log.warning("link down on %s: %s (reconnecting)", self.url, os_reason(exc))
             self.stats.reconnects += 1
             self._notify_state()
 
     def _shutdown(self) -> None:
-        with self._cond:
-            jobs = [*self._urgent, *self._requests, *([self._velocity] if self._velocity else [])]
-            self._urgent.clear()
-            self._requests.clear()
-            self._velocity = None
-        for job in jobs:
-            _fail(job, LinkClosed("the server is stopping"))
+        self._queue.close(LinkClosed("the server is stopping"))
         if self._wire is not None:
             if self.connected and self.mode in (RobotMode.RUN, RobotMode.UNKNOWN):
                 with contextlib.suppress(serial.SerialException, OSError):
@@ -265,54 +261,36 @@ class RobotLink:
             self._wire = None
         self.connected = False
 
-    def _next_job(self) -> _Job | None:
-        with self._cond:
-            while not self._stopping:
-                if not self._paused:
-                    if self._urgent:
-                        return self._urgent.popleft()
-                    if self._requests:
-                        return self._requests.popleft()
-                    if self._velocity is not None:
-                        job, self._velocity = self._velocity, None
-                        if self.estop_latched or self.tracker.mode is not RobotMode.RUN:
-                            _fail(job, LinkClosed("dropped: e-stop latched or not in Run"))
-                            continue
-                        return job
-                    now = time.monotonic()
-                    if now >= self._next_poll:
-                        behind = now - self._next_poll > self._period
-                        self._next_poll = (now if behind else self._next_poll) + self._period
-                        return self._poll_job(now)
-                    self._cond.wait(self._next_poll - now)
-                else:
-                    self._cond.wait(0.1)
-        return None
+    def _velocity_allowed(self) -> bool:
+        return not self.estop_latched and self.tracker.mode is RobotMode.RUN
 
-    def _poll_job(self, now: float) -> _Job:
+    def _poll_job(self, now: float) -> Job:
         mode = self.tracker.mode
         if mode is RobotMode.UNKNOWN:
-            return _Job(RunSetVelocity(0.0, 0.0))
+            return Job(RunSetVelocity(0.0, 0.0))
         if mode is RobotMode.RUN and self.velocity_provider is not None:
             twist = self.velocity_provider(now)
             if twist is not None:
-                return _Job(RunSetVelocity(twist.linear, twist.angular))
-        return _Job(RunGetStatus())
+                return Job(RunSetVelocity(twist.linear, twist.angular))
+        return Job(RunGetStatus())
 
-    def _execute(self, job: _Job) -> None:
+    def _execute(self, job: Job) -> None:
         """Send job's request (retrying an emergency once), run follow-ups, resolve futures."""
-        try:
-            answer = self._transact(job.request)
-            while answer is None and isinstance(job.request, EmergencyBegin) and job.retries < 2:
-                job.retries += 1
-                answer = self._transact(job.request)
-        except BaseException as exc:
-            _fail(job, LinkClosed(f"serial link {self.url} went down: {exc}"))
-            raise
         mode_before = self.tracker.mode
-        followup = self.tracker.observe(job.request.type, answer)
-        self._run_followups(followup)
+        try:
+            answer = self._transact_retrying(job.request)
+        except BaseException as exc:
+            fail(job, LinkClosed(f"serial link {self.url} went down: {exc}"))
+            raise
+        self._run_followups(self.tracker.observe(job.request.type, answer))
+        if self._zero_after_event and self.tracker.mode is RobotMode.RUN:
+            self._zero_after_event = False
+            self._run_followups(Followup.ZERO_VELOCITY)
+        self._zero_after_event = False
         if self.tracker.mode is not mode_before:
+            level = logging.DEBUG if self.tracker.mode is RobotMode.UNKNOWN else logging.INFO
+            log.log(level, "mode %s → %s (after %s)", mode_before.value,
+                    self.tracker.mode.value, job.request.type.name)
             self._notify_state()
         for future in job.futures:
             if future.done():
@@ -322,18 +300,51 @@ class RobotLink:
             else:
                 future.set_result(answer)
 
+    def _transact_retrying(self, request: Request) -> Response | None:
+        """One transaction; an Emergency_Begin that drew no answer is sent twice more."""
+        answer = self._transact(request)
+        for _ in range(2):
+            if answer is not None or not isinstance(request, EmergencyBegin):
+                break
+            answer = self._transact(request)
+        return answer
+
     def _run_followups(self, followup: Followup) -> None:
         for _ in range(8):  # a probe chain is at most zero → LED → profile
             if followup is Followup.NONE:
                 return
             if followup is Followup.APPLY_PROFILE:
-                for request in self.profile:
-                    self.tracker.observe(request.type, self._transact(request))
+                self._push_profile()
                 return
+            if followup is Followup.EMERGENCY_STOP:
+                self._latch_by_itself()
+                followup = self.tracker.observe(
+                    MessageType.Emergency_Begin, self._transact_retrying(EmergencyBegin()))
+                continue
             probe: Request = (
                 RunSetVelocity(0.0, 0.0) if followup is Followup.ZERO_VELOCITY else self.probe_led
             )
             followup = self.tracker.observe(probe.type, self._transact(probe))
+
+    def _push_profile(self) -> None:
+        if not self.profile_pending:
+            return
+        answers = [(r, self._transact(r)) for r in self.profile]
+        for request, answer in answers:
+            self.tracker.observe(request.type, answer)
+        self.profile_pending = any(a is None or a.result != Result.Ok for _, a in answers)
+        log.log(logging.WARNING if self.profile_pending else logging.INFO, "profile pushed: %s",
+                ", ".join(f"{r.type.name} {Result(a.result).name if a else 'lost'}"
+                          for r, a in answers))
+
+    def _latch_by_itself(self) -> None:
+        reason = ("the board left Run by itself (watchdog, reset, or the button's long press, "
+                  "which leaves the motors driving): Emergency_Begin sent, e-stop latched")
+        self.estop_latched = True
+        self._queue.drop_velocity("dropped: the board left Run by itself")
+        log.error("%s", reason)
+        if self.estop_requested is not None:
+            self.estop_requested(reason)
 
     def _transact(self, request: Request) -> Response | None:
         """One request → one answer through the port (None after a timeout)."""
@@ -348,11 +359,11 @@ class RobotLink:
             self.probe_led = request
         for result_listener in self._result_listeners:
             result_listener(request, answer)
-        listeners = self._odometry_listeners
-        if listeners and request.type in STATUS_TYPES and answer.result == Result.Ok:
+        if request.type in STATUS_TYPES and answer.result == Result.Ok:
+            first, self.first_status = self.first_status, False
             stamp = time.time()
-            for listener in listeners:
-                listener(answer, stamp)
+            for listener in self._odometry_listeners:
+                listener(answer, stamp, first)
         return answer
 
     def _notify_state(self) -> None:
@@ -362,11 +373,9 @@ class RobotLink:
     def _on_unsolicited(self, frame: Response) -> None:
         event = LinkEvent.of(frame, time.time())
         self.events.append(event)
+        self._zero_after_event = True
+        self._repeats.log(logging.WARNING, f"event:{event.result}",
+                          "unsolicited frame from the board: %s", event.result)
         for listener in self._event_listeners:
             listener(event)
 
-
-def _fail(job: _Job, exc: LinkError) -> None:
-    for future in job.futures:
-        if not future.done():
-            future.set_exception(exc)

@@ -8,8 +8,11 @@ The firmware answers by mode (firmware.md), so each answer narrows it down:
   first Run_SetVelocity(0, 0) (safe in every mode: in Run it is the zero we want anyway),
   and if that is NotAvailable, Config_LED with the last accepted LED values (idempotent:
   in Config it stores what is already there): Ok → Config, NotAvailable → Emergency.
-- GetStatus answering NotAvailable while we believed Run means the firmware left Run by
-  itself (watchdog, user button, or a reset into Config); the probe tells which.
+- GetStatus or SetVelocity answering NotAvailable while we believed Run means the firmware
+  left Run by itself: its watchdog (Emergency), a reset (Config), or the user button's long
+  press, which enters Config *with the motors still driving and no watchdog* (firmware.md,
+  item 13). Only Emergency_Begin stops that, so it goes out at once (`EMERGENCY_STOP`); the
+  link latches the e-stop and the operator releases it when the robot is safe.
 - A mode-changing request that got no answer leaves the mode unknown (it may or may not
   have run) until a probe decides; the state says "unknown" rather than guess.
 - After ModeChange_Run or Emergency_End succeeds the setpoints are still the old ones
@@ -56,6 +59,9 @@ class Followup(Enum):
     ZERO_VELOCITY = 1
     PROBE_CONFIG = 2
     APPLY_PROFILE = 3
+    """The board was just seen in Config: the link pushes its profile if one is pending."""
+    EMERGENCY_STOP = 4
+    """The board left Run by itself: Emergency_Begin now, and latch."""
 
 
 class ModeTracker:
@@ -91,12 +97,15 @@ class ModeTracker:
                 if not was_run and kind is MessageType.Run_GetStatus:
                     return Followup.ZERO_VELOCITY
                 return Followup.NONE
-            if self.mode in (RobotMode.RUN, RobotMode.UNKNOWN):
+            if self.mode is RobotMode.RUN:
+                self.mode = RobotMode.UNKNOWN
+                return Followup.EMERGENCY_STOP
+            if self.mode is RobotMode.UNKNOWN:
                 return self._probe()
             return Followup.NONE
         if kind in CONFIG_TYPES:
             if ok or result in _CONFIG_REJECTIONS:
-                learned = probing and self.mode is not RobotMode.CONFIG
+                learned = self.mode is not RobotMode.CONFIG
                 self.mode = RobotMode.CONFIG
                 return Followup.APPLY_PROFILE if learned else Followup.NONE
             if probing:

@@ -36,6 +36,7 @@ from protocol import (
 )
 
 from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
+from .firmware_guard import BoardHealth
 from .link import LinkClosed, LinkEvent, RobotLink
 from .mode import RobotMode
 from .settings import Settings
@@ -83,6 +84,8 @@ class RobotController:
             max_angular_accel=settings.max_angular_accel,
         )
         self.config = AcceptedConfig()
+        self.health = BoardHealth()
+        self._was_connected = False
         self.wire_command = WireCommand()
         self.latest_odometry: dict[str, Any] | None = None
         self.latch_source: str | None = None
@@ -96,6 +99,7 @@ class RobotController:
         self._event_listeners: list[Callable[[dict[str, Any]], None]] = []
         link.velocity_provider = self._provide_velocity
         link.velocity_unconfirmed = self._zero_again
+        link.estop_requested = self._on_link_latched
         link.add_result_listener(self._on_result)
         link.add_odometry_listener(self._on_status)
         link.add_state_listener(self._on_link_state)
@@ -142,6 +146,8 @@ class RobotController:
             raise LinkClosed(f"serial link {self.link.url} is down")
         if self.mode is not RobotMode.RUN:
             raise CommandRefused(f"velocity needs Run mode; the robot is in {self.mode.value}")
+        if self.health.needs_reset is not None:
+            raise CommandRefused(self.health.needs_reset)
         now = time.monotonic()
         with self._lock:
             self.arbiter.command(source, linear, angular, now)
@@ -174,8 +180,11 @@ class RobotController:
 
     # ---- emergency ----
 
-    async def emergency(self, active: bool, source: str) -> Response:
-        """Latch the e-stop (Emergency_Begin ahead of all) or release it (Emergency_End)."""
+    async def emergency(self, active: bool, source: str) -> Response | None:
+        """Latch the e-stop (Emergency_Begin ahead of all) or release it (Emergency_End).
+
+        Latching answers None when the link is down: the latch holds on the server and
+        Emergency_Begin goes out first when the link returns."""
         if active:
             with self._lock:
                 self.arbiter.latch()
@@ -183,8 +192,14 @@ class RobotController:
             self.link.estop_latched = True
             self.link.drop_velocity()
             self.latch_source = source
+            log.warning("e-stop latched by %s", source)
             self._loop.call_soon(self.state_changed)
-            return await self.request(EmergencyBegin(), urgent=True)
+            try:
+                return await self.request(EmergencyBegin(), urgent=True)
+            except LinkClosed:
+                log.warning("e-stop latched with the link down: Emergency_Begin goes out first "
+                            "when it returns")
+                return None
         if not self.link.connected:
             raise LinkClosed("the serial link is down; the e-stop stays latched")
         latches = self._latches
@@ -195,8 +210,34 @@ class RobotController:
             self.arbiter.unlatch()
         self.link.estop_latched = False
         self.latch_source = None
+        log.warning("e-stop released by %s (%s)", source, Result(answer.result).name)
         self.state_changed()
         return answer
+
+    def _on_link_latched(self, reason: str) -> None:
+        """The link latched the e-stop by itself (the board left Run): latch here too."""
+        with self._lock:
+            self.arbiter.latch()
+            self._latches += 1
+        self.latch_source = "firmware"
+        self._loop.call_soon_threadsafe(
+            self._publish_event, {"kind": "estop_latched", "source": "firmware",
+                                  "message": reason, "stamp": time.time()})
+
+    async def power_cycle(self, power_cycle: Callable[[], object]) -> None:
+        """Power-cycle the (emulated) board on the link thread; the link then re-learns it."""
+        def action() -> None:
+            power_cycle()
+            self.config = AcceptedConfig()
+            self.health.powered_up()
+            log.warning("the board was power-cycled: re-learning its mode")
+
+        await asyncio.wrap_future(self.link.run_on_link(action))
+        self._loop.call_soon(self.state_changed)
+
+    def warnings(self) -> list[str]:
+        """What the operator must know before expecting the robot to move."""
+        return [w for w in (self.health.needs_reset, self.health.warning) if w]
 
     def emergency_state(self) -> dict[str, Any]:
         """The e-stop as the API shows it: active (latched or firmware in Emergency)."""
@@ -208,6 +249,12 @@ class RobotController:
     # ---- link thread callbacks ----
 
     def _on_result(self, request: Request, answer: Response) -> None:
+        reason = self.health.observe(request, answer)
+        if reason is not None:
+            log.error("%s", reason)
+            self._loop.call_soon_threadsafe(
+                self._publish_event, {"kind": "board_needs_reset", "message": reason,
+                                      "stamp": time.time()})
         if answer.result == Result.Ok:
             if isinstance(request, ConfigRobot):
                 self.config.robot = request
@@ -224,6 +271,11 @@ class RobotController:
             )
 
     def _on_link_state(self) -> None:
+        connected = self.link.connected
+        if connected and not self._was_connected:
+            self.health.lost_track()
+        self._was_connected = connected
+        self.health.seen_in(self.link.mode)
         if not self.link.connected or self.link.mode is not RobotMode.RUN:
             with self._lock:
                 self.arbiter.clear()  # nothing resumes by itself after this
@@ -241,9 +293,11 @@ class RobotController:
         for listener in self._event_listeners:
             listener(event)
 
-    def _on_status(self, status: Response, stamp: float) -> None:
+    def _on_status(self, status: Response, stamp: float, first: bool) -> None:
         self._seq += 1
         message = odometry_json(status, stamp, self._seq)
+        if first:  # counted from the board's reset (firmware.md item 6): not a time step
+            message["delta_ms"] = None
         command = self.wire_command
         message["command"] = {"linear": command.linear, "angular": command.angular,
                               "source": command.source}

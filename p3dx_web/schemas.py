@@ -1,20 +1,25 @@
 """API schemas (pydantic), separate from the protocol dataclasses; SI units, REP-103.
 
 Bounds mirror what the wire and the firmware accept, so bad input is a 422 before anything
-is sent: floats must be finite and fit f32, tick counts and the LED period must fit u32 and be
-positive, geometry must be positive (the firmware would answer 17/18/19/20 otherwise).
+is sent: floats must be finite and fit f32, the LED period must fit u32 and be positive,
+geometry must be positive (the firmware would answer 17/18/19/20 otherwise). Stricter still
+where the firmware accepts what it cannot survive (firmware.md, "What the code really does"):
+ticks per revolution below 2^31 (item 12: stored as i32), LED red and orange voltages above
+0 and hysteresis at least 0 (item 7: its LED init refuses them at ModeChange_Run, for good).
 """
 
 from __future__ import annotations
 
+import struct
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
 from protocol import ConfigLed, ConfigPid, ConfigRobot, PidConstants
 
 F32_MAX = 3.4028234663852886e38
 U32_MAX = 2**32 - 1
+I32_MAX = 2**31 - 1
 
 F32 = Annotated[float, Field(ge=-F32_MAX, le=F32_MAX, allow_inf_nan=False)]
 PositiveF32 = Annotated[float, Field(gt=0.0, le=F32_MAX, allow_inf_nan=False)]
@@ -29,6 +34,22 @@ def _integral_float_as_int(value: Any) -> Any:
 
 PositiveU32 = Annotated[int, Field(gt=0, le=U32_MAX, strict=True),
                         BeforeValidator(_integral_float_as_int)]
+TicksPerRevolution = Annotated[
+    int, Field(gt=0, le=I32_MAX, strict=True,
+               description="below 2^31: the firmware stores it as a signed 32-bit value"),
+    BeforeValidator(_integral_float_as_int)]
+
+
+def _positive_as_f32(value: float) -> float:
+    """Refuse a value that is above 0 but rounds to 0 on the wire (f32 has no 1e-46)."""
+    if struct.unpack("<f", struct.pack("<f", value))[0] <= 0.0:
+        raise ValueError("must stay above 0 as a float32 (this rounds to 0)")
+    return value
+
+
+LedVoltage = Annotated[float, Field(gt=0.0, le=F32_MAX, allow_inf_nan=False, description=(
+    "V, above 0: the firmware stores 0 or less but then can never enter Run until reset")),
+    AfterValidator(_positive_as_f32)]
 
 
 class Strict(BaseModel):
@@ -69,8 +90,8 @@ class RobotConfig(Strict):
     baseline: PositiveF32
     wheel_circumference_left: PositiveF32
     wheel_circumference_right: PositiveF32
-    ticks_per_revolution_left: PositiveU32
-    ticks_per_revolution_right: PositiveU32
+    ticks_per_revolution_left: TicksPerRevolution
+    ticks_per_revolution_right: TicksPerRevolution
 
     def to_message(self) -> ConfigRobot:
         """The Config_Robot request."""
@@ -117,9 +138,10 @@ class PidConfig(Strict):
 class LedConfig(Strict):
     """Battery LED thresholds (V) and update period (ms)."""
 
-    voltage_red: F32
-    voltage_orange: F32
-    voltage_hysteresis: F32
+    voltage_red: LedVoltage
+    voltage_orange: LedVoltage
+    voltage_hysteresis: Annotated[float, Field(ge=0.0, le=F32_MAX, allow_inf_nan=False,
+                                               description="V, 0 or more (as the LED init)")]
     update_period: PositiveU32
 
     def to_message(self) -> ConfigLed:
@@ -145,3 +167,7 @@ class VelocityAnswer(ResultBody):
 
     command: Command
     driving: bool = Field(description="false when a higher-priority source drives instead")
+    configured: bool | None = Field(None, description=(
+        "false: the PID gains in force are the firmware's power-up defaults, which do not move "
+        "the robot; null: unknown (not set since the server found the board)"))
+    warning: str | None = Field(None, description="why the robot may not move, if it may not")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Self
+from typing import Literal, Self
 
 from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -27,6 +27,8 @@ class Settings(BaseSettings):
     viser_port: int = Field(8080, ge=0, le=65535)
     poll_hz: float = Field(50.0, gt=0.0, le=140.0, allow_inf_nan=False)
     crc: bool = True
+    firmware: Literal["stock", "fixed"] = "stock"
+    """stock: the board's Run → Config is broken, so the server refuses it; fixed: allowed."""
     profile: Path | None = None
     command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
     transaction_timeout: float = Field(0.05, gt=0.0, le=1.0, allow_inf_nan=False)
@@ -34,6 +36,7 @@ class Settings(BaseSettings):
     max_angular: float = Field(2.0, gt=0.0, allow_inf_nan=False)
     max_linear_accel: float = Field(1.0, gt=0.0, allow_inf_nan=False)
     max_angular_accel: float = Field(3.0, gt=0.0, allow_inf_nan=False)
+    log_level: Literal["debug", "info", "warning", "error"] = "info"
     token: str | None = None
     private: bool = False
     allow_origin: list[str] = Field(default_factory=list)

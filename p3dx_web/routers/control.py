@@ -11,6 +11,8 @@ from protocol import ModeChangeConfig, ModeChangeRun
 
 from ..command import REST
 from ..deps import AppSettings, Controller, ok_or_raise, result_body
+from ..firmware_guard import mode_change_refusal
+from ..robot import CommandRefused
 from ..schemas import (
     Command,
     EmergencyRequest,
@@ -29,10 +31,20 @@ REFUSED: dict[int | str, dict[str, Any]] = {
 
 
 @router.post("/mode", responses=REFUSED)
-async def set_mode(body: ModeRequest, controller: Controller) -> ResultBody:
-    """ModeChange_Run (followed by SetVelocity(0, 0)) or ModeChange_Config."""
+async def set_mode(body: ModeRequest, controller: Controller,
+                   settings: AppSettings) -> ResultBody:
+    """ModeChange_Run (followed by SetVelocity(0, 0)) or ModeChange_Config.
+
+    With the stock firmware (`--firmware stock`, the default) Run → Config is refused with
+    409 before the wire: the board cannot leave Run without a reset (firmware.md, item 1).
+    """
+    if controller.link.connected:
+        refusal = mode_change_refusal(settings.firmware, body.mode, controller.mode)
+        if refusal is not None:
+            raise CommandRefused(refusal)
     request = ModeChangeRun() if body.mode == "run" else ModeChangeConfig()
-    answer = ok_or_raise(await controller.request(request))
+    answer = await controller.request(request)
+    answer = ok_or_raise(answer, controller.health.needs_reset)
     return ResultBody(**result_body(answer))  # type: ignore[arg-type]
 
 
@@ -40,12 +52,18 @@ async def set_mode(body: ModeRequest, controller: Controller) -> ResultBody:
 async def emergency(body: EmergencyRequest, controller: Controller) -> dict[str, Any]:
     """Latch the e-stop (goes out ahead of everything) or release it (zeroes the setpoint).
 
-    Latching always latches the server (even with the link down: it is sent on reconnect);
-    releasing needs the link. A release the firmware answers NotAvailable to (it was not in
-    Emergency) still releases the latch.
+    Latching always latches the server and answers 200: with the link down, `sent` is false,
+    the result null, and Emergency_Begin goes out first when the link returns. Releasing needs
+    the link. A release the firmware answers NotAvailable to (it was not in Emergency) still
+    releases the latch.
     """
     answer = await controller.emergency(body.active, "api")
-    return {**result_body(answer), "emergency": controller.emergency_state()}
+    if answer is None:
+        return {"result": None, "code": None, "sent": False, "emergency":
+                controller.emergency_state(), "detail": (
+                    "the link is down: the e-stop is latched on the server, and Emergency_Begin "
+                    "goes out first when the link returns")}
+    return {**result_body(answer), "sent": True, "emergency": controller.emergency_state()}
 
 
 @router.post("/velocity", responses=REFUSED)
@@ -70,8 +88,11 @@ async def velocity(
         )
     answer = ok_or_raise(await controller.command(REST, body.linear, body.angular))
     wire = controller.wire_command
+    warning = controller.health.warning
     return VelocityAnswer(
         **result_body(answer),  # type: ignore[arg-type]
         command=Command(linear=wire.linear, angular=wire.angular, source=wire.source),
         driving=controller.arbiter.output_source == REST,
+        configured=controller.health.configured,
+        warning=warning,
     )

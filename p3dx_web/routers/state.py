@@ -30,6 +30,7 @@ async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
         "poll_hz": settings.poll_hz,
         "limits": {"max_linear": settings.max_linear, "max_angular": settings.max_angular},
         "token_required": settings.token is not None,
+        "firmware": settings.firmware,
     }
 
 
@@ -54,6 +55,10 @@ async def state(controller: Controller) -> dict[str, Any]:
         "command": {"linear": command.linear, "angular": command.angular,
                     "source": command.source},
         "emergency": controller.emergency_state(),
+        "firmware": controller.settings.firmware,
+        "configured": controller.health.configured,
+        "needs_reset": controller.health.needs_reset,
+        "warnings": controller.warnings(),
         "driver": controller.driver,
         "odometry_clients": controller.odometry_subscribers,
     }

@@ -41,7 +41,7 @@ def test_tcp_url_learns_config_and_pushes_the_profile(tcp_board: EmulatorHandle)
         answer = link.submit(ModeChangeRun()).result(timeout=5)
         assert answer.result == Result.Ok and link.mode is RobotMode.RUN
         statuses: list[Response] = []
-        link.add_odometry_listener(lambda status, stamp: statuses.append(status))
+        link.add_odometry_listener(lambda status, stamp, first: statuses.append(status))
         link.set_velocity(Twist(0.2, 0.0)).result(timeout=5)
         wait_for(lambda: len(statuses) > 5, what="polls")
     finally:

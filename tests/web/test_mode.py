@@ -25,7 +25,9 @@ CASES = [
     ("config", T.ModeChange_Run, OK, "run", Followup.ZERO_VELOCITY),
     ("run", T.ModeChange_Config, OK, "config", Followup.NONE),
     ("run", T.Run_GetStatus, OK, "run", Followup.NONE),
-    ("run", T.Run_GetStatus, NA, "unknown", Followup.PROBE_CONFIG),
+    # Left Run by itself (watchdog, reset, or the button's long press: driving, no watchdog)
+    ("run", T.Run_GetStatus, NA, "unknown", Followup.EMERGENCY_STOP),
+    ("run", T.Run_SetVelocity, NA, "unknown", Followup.EMERGENCY_STOP),
     ("config", T.Run_GetStatus, NA, "config", Followup.NONE),
     ("emergency", T.Run_SetVelocity, NA, "emergency", Followup.NONE),
     ("unknown", T.Run_SetVelocity, OK, "run", Followup.NONE),
@@ -55,15 +57,15 @@ def test_transition(
 
 
 def test_probe_led_ok_means_config_and_asks_for_the_profile() -> None:
-    tracker = tracker_in(RobotMode.RUN)
-    assert tracker.observe(T.Run_GetStatus, NA) is Followup.PROBE_CONFIG
+    tracker = tracker_in(RobotMode.UNKNOWN)
+    assert tracker.observe(T.Run_SetVelocity, NA) is Followup.PROBE_CONFIG
     assert tracker.observe(T.Config_LED, OK) is Followup.APPLY_PROFILE
     assert tracker.mode is RobotMode.CONFIG
 
 
 def test_probe_led_refused_means_emergency() -> None:
-    tracker = tracker_in(RobotMode.RUN)
-    tracker.observe(T.Run_GetStatus, NA)
+    tracker = tracker_in(RobotMode.UNKNOWN)
+    tracker.observe(T.Run_SetVelocity, NA)
     assert tracker.observe(T.Config_LED, NA) is Followup.NONE
     assert tracker.mode is RobotMode.EMERGENCY
 
@@ -74,3 +76,10 @@ def test_emergency_end_then_zero_probe_learns_the_remembered_mode() -> None:
     assert tracker.observe(T.Run_SetVelocity, NA) is Followup.PROBE_CONFIG
     assert tracker.observe(T.Config_LED, OK) is Followup.APPLY_PROFILE
     assert tracker.mode is RobotMode.CONFIG
+
+
+def test_leaving_run_by_itself_is_stopped_then_learned_as_emergency() -> None:
+    tracker = tracker_in(RobotMode.RUN)
+    assert tracker.observe(T.Run_GetStatus, NA) is Followup.EMERGENCY_STOP
+    assert tracker.observe(T.Emergency_Begin, OK) is Followup.NONE
+    assert tracker.mode is RobotMode.EMERGENCY

@@ -30,7 +30,7 @@ with connect(sys.argv[1]) as socket:
 """
 
 
-def test_watchdog_emergency_is_inferred_and_resume_sends_zero(
+def test_watchdog_emergency_is_latched_and_resume_sends_zero(
     client: TestClient, board: EmulatorHandle
 ) -> None:
     controller = controller_of(client)
@@ -43,7 +43,9 @@ def test_watchdog_emergency_is_inferred_and_resume_sends_zero(
     controller.link.pause(False)
     wait_for(lambda: controller.mode.value == "emergency", what="emergency inferred")
     state = client.get("/api/state").json()
-    assert state["emergency"] == {"active": True, "latched": False, "source": "firmware"}
+    # Status refused in Run: the server cannot tell the watchdog from the button's long press
+    # (driving, no watchdog), so it sent Emergency_Begin and latched; the release is the same.
+    assert state["emergency"] == {"active": True, "latched": True, "source": "firmware"}
     assert client.post("/api/velocity", json={"linear": 0.1, "angular": 0}).status_code == 409
     assert client.post("/api/emergency", json={"active": False}).json()["result"] == "Ok"
     assert board.emulator.mode is Mode.RUN
