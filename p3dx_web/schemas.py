@@ -10,16 +10,17 @@ ticks per revolution below 2^31 (item 12: stored as i32), LED red and orange vol
 
 from __future__ import annotations
 
-import struct
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 from protocol import ConfigLed, ConfigPid, ConfigRobot, PidConstants
 
 F32_MAX = 3.4028234663852886e38
 U32_MAX = 2**32 - 1
 I32_MAX = 2**31 - 1
+F32_MIN_POSITIVE = 1.401298464324817e-45
+"""The smallest float32 above 0: anything smaller is 0 on the wire."""
 
 F32 = Annotated[float, Field(ge=-F32_MAX, le=F32_MAX, allow_inf_nan=False)]
 PositiveF32 = Annotated[float, Field(gt=0.0, le=F32_MAX, allow_inf_nan=False)]
@@ -38,18 +39,9 @@ TicksPerRevolution = Annotated[
     int, Field(gt=0, le=I32_MAX, strict=True,
                description="below 2^31: the firmware stores it as a signed 32-bit value"),
     BeforeValidator(_integral_float_as_int)]
-
-
-def _positive_as_f32(value: float) -> float:
-    """Refuse a value that is above 0 but rounds to 0 on the wire (f32 has no 1e-46)."""
-    if struct.unpack("<f", struct.pack("<f", value))[0] <= 0.0:
-        raise ValueError("must stay above 0 as a float32 (this rounds to 0)")
-    return value
-
-
-LedVoltage = Annotated[float, Field(gt=0.0, le=F32_MAX, allow_inf_nan=False, description=(
-    "V, above 0: the firmware stores 0 or less but then can never enter Run until reset")),
-    AfterValidator(_positive_as_f32)]
+LedVoltage = Annotated[float, Field(ge=F32_MIN_POSITIVE, le=F32_MAX, allow_inf_nan=False,
+                                    description="V, above 0 (as a float32): the firmware stores"
+                                                " 0 or less but then cannot enter Run until reset")]
 
 
 class Strict(BaseModel):

@@ -7,7 +7,11 @@ A request that draws no answer within the timeout is counted and late bytes are 
 for one more timeout. A lost byte leaves the board's 41-byte receive window misaligned: the
 first sign is a timeout, then every request is answered Error_UART_Crc (protocol.md,
 "Misalignment"). So two CRC-error answers in a row — never a timeout alone, which may just
-be a slow answer — trigger realignment: single filler bytes until one draws an answer.
+be a slow answer — trigger realignment: single filler bytes until one draws an answer, then
+nothing more until that whole answer is in (a byte sent while the board transmits is held over
+and misaligns it by one again). A window off by two or more bytes heals by itself: the board
+answers Error_UART_Crc, then a type-0 Error_UART_Overrun frame (firmware.md item 2), so after
+every Error_UART_Crc answer the port waits a moment for that frame before sending anything.
 An answer with a UART error (4–10) means the firmware did nothing, so the request is sent
 again (at most `UART_RETRIES` times). Unsolicited frames — Response{Error_FaultPinTriggered}
 and every type-0 (UART error) frame — are counted, handed to `on_event`, and never taken as
@@ -19,6 +23,7 @@ drained until quiet and `recovered` tells the owner to re-learn the mode.
 from __future__ import annotations
 
 import contextlib
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -37,6 +42,10 @@ from protocol import (
     result_name,
 )
 
+from .logs import RepeatLimiter
+
+log = logging.getLogger(__name__)
+
 FILLER = b"\x00"
 MAX_FILLERS = 41
 """A misaligned board needs at most 40 (protocol.md); the 41st covers a board that was aligned
@@ -44,6 +53,9 @@ after all (two corrupted requests in a row), which 41 fillers leave aligned agai
 FILLER_WAIT_MIN = 0.005
 """s: the shortest wait for the answer a filler may draw (the wait is 2 × RTT, at most the
 transaction timeout); a late answer only costs one more realignment."""
+SELF_HEAL_WAIT = 0.012
+"""s: how long after an Error_UART_Crc answer a type-0 Overrun frame may start (the board sends
+it right after its answer; one frame is 3.56 ms)."""
 STALL_TIMEOUTS = 3
 QUIET_DRAIN_MAX = 1.0
 """s: the longest a post-stall drain waits for the line to go quiet."""
@@ -80,6 +92,8 @@ class LinkStats:
     """Answers Error_UART_Crc: the board saw a bad frame (or a misaligned window)."""
     fillers: int = 0
     last_realign_fillers: int = 0
+    self_realigns: int = 0
+    """Misalignments the board healed by itself (Error_UART_Crc, then a type-0 Overrun)."""
     stalls: int = 0
     stalled: bool = False
     """STALL_TIMEOUTS or more timeouts in a row, nothing heard since."""
@@ -131,6 +145,7 @@ class FramedPort:
         self._timeout_streak = 0
         self._reader_crc_base = stats.crc_errors
         self._reader_resync_base = stats.resyncs
+        self._repeats = RepeatLimiter(log)
 
     def close(self) -> None:
         """Close the port, ignoring errors of a port that is already gone."""
@@ -177,12 +192,35 @@ class FramedPort:
         if answer.result == Result.Error_UART_Crc:
             self.stats.board_crc_errors += 1
             self._crc_streak += 1
-            if self._crc_streak >= 2:
+            if self._healed_itself():
+                self._crc_streak = 0
+            elif self._crc_streak >= 2:
                 self._crc_streak = 0
                 self._realign()
         else:
             self._crc_streak = 0
         return answer
+
+    def _healed_itself(self) -> bool:
+        """After an Error_UART_Crc answer: did a type-0 Overrun follow (window realigned)?"""
+        uart_errors = self.stats.uart_errors
+        deadline = time.monotonic() + min(self._timeout, SELF_HEAL_WAIT)
+        while time.monotonic() < deadline or self._reader.pending:
+            data = self.port.read(max(1, FRAME_SIZE - self._reader.pending))
+            if data:
+                deadline = max(deadline, time.monotonic() + self._timeout)  # finish the frame
+            leftovers = self._absorb(data)
+            if leftovers:  # not ours to take: an answer cannot come unasked
+                log.warning("unexpected frame after an Error_UART_Crc answer: %s", leftovers)
+            if self.stats.uart_errors != uart_errors:
+                self.stats.self_realigns += 1
+                self._repeats.log(logging.INFO, "self", "the board realigned its receive "
+                                  "window by itself (Error_UART_Crc, then a type-0 Overrun)")
+                return True
+            if not data and time.monotonic() >= deadline:
+                break
+        self._reader.clear()
+        return False
 
     def _await_answer(self, deadline: float) -> Response | None:
         """The first answer to arrive before deadline (bytes read frame by frame, none lost)."""
@@ -249,9 +287,21 @@ class FramedPort:
             self.stats.last_realign_fillers = sent
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline:
-                if port.read(max(1, port.in_waiting)):
-                    time.sleep(self._timeout / 2)
-                    if port.in_waiting:
-                        port.read(port.in_waiting)
-                    self._reader.clear()
+                first = port.read(max(1, port.in_waiting))
+                if first:
+                    self._finish_answer(len(first))
+                    self._repeats.log(logging.INFO, "realign", "realigned the board's receive "
+                                      "window with %d filler bytes", sent)
                     return
+        self._repeats.log(logging.WARNING, "realign-failed", "%d filler bytes drew no answer: "
+                          "the board may be silent", MAX_FILLERS)
+
+    def _finish_answer(self, have: int) -> None:
+        """Read the rest of the answer a filler drew (nothing may be sent before it is in)."""
+        deadline = time.monotonic() + self._timeout
+        while have < FRAME_SIZE and time.monotonic() < deadline:
+            have += len(self.port.read(FRAME_SIZE - have))
+        time.sleep(min(self._timeout, SELF_HEAL_WAIT))  # a type-0 that might follow it
+        if self.port.in_waiting:
+            self._absorb(self.port.read(self.port.in_waiting))
+        self._reader.clear()

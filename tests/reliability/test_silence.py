@@ -54,22 +54,24 @@ def test_silent_board_is_stalled_the_api_answers_and_the_link_recovers(
             assert next_state(teleop, stalled=True)["connected"] is True
             stalled_state = client.get("/api/state").json()
             health = [client.get("/api/health").status_code for _ in range(20)]
-            refused = client.post("/api/mode", json={"mode": "config"})
+            refused = client.post("/api/mode", json={"mode": "run"})
         wait_for(lambda: not stats.stalled and controller.mode.value != "unknown",
                  what="the link back from the stall")
         assert next_state(teleop, stalled=False)["mode"] in ("run", "unknown", "emergency")
         wait_for(lambda: controller.mode.value == truth_mode(board), what="mode re-learned")
-        # A hung board runs its backlog when it wakes (the mode request above included), so
-        # ask for whichever mode it is not in now.
-        target = "run" if truth_mode(board) == "config" else "config"
-        done = client.post("/api/mode", json={"mode": target})
+        # A hung board runs its backlog when it wakes (the mode request above included); on
+        # this firmware Run → Config needs a reset, so the link shows it carries on by driving.
+        if truth_mode(board) == "config":
+            to_run(client)
+        done = client.post("/api/velocity", json={"linear": 0.1, "angular": 0.0})
+        wait_for(lambda: board.emulator.setpoints[0] > 0.0, what="the command to arrive")
         link_thread_alive = controller.link._thread.is_alive()
     assert stalled_state["link"]["timeouts"] >= timeouts + 3
     assert stalled_state["link"]["connected"] is True
     assert health == [200] * 20  # nothing deadlocks: the API never waits for the port
     assert refused.status_code == 504
     assert stats.stalls >= 1
-    assert done.status_code == 200 and truth_mode(board) == target
+    assert done.status_code == 200 and truth_mode(board) == "run"
     assert link_thread_alive
     # Nothing the link accepted was a stale answer to another request: mode requests got
     # mode answers (result only), status requests got status answers.

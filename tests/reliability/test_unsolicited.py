@@ -53,7 +53,8 @@ def test_unsolicited_frame_is_an_event_not_the_next_answer(
         event = next_event(teleop)
         state = client.get("/api/state").json()
         wait_for(lambda: board.emulator.setpoints == (0.0, 0.0), what="zero after the event")
-        config = client.post("/api/mode", json={"mode": "config"})
+        # A request with a result-only answer (Run → Config needs a reset on this firmware).
+        stop = client.post("/api/emergency", json={"active": True})
     assert (event["kind"], event["result"]) == (kind, result)
     assert state["link"]["events"][-1]["kind"] == kind
     counter = "faults" if kind == "fault_pin" else "uart_errors"
@@ -61,7 +62,7 @@ def test_unsolicited_frame_is_an_event_not_the_next_answer(
     # No answer the link took was the unsolicited frame, and the next request got its own.
     assert all(a.type is MessageType.Response for _, _, a in log.answers)
     assert all(a.result != Result[result] for _, _, a in log.answers)
-    assert config.status_code == 200 and config.json()["result"] == "Ok"
-    assert truth_mode(board) == "config"
+    assert stop.status_code == 200 and stop.json()["result"] == "Ok"
+    assert truth_mode(board) == "emergency"
     # The held command was dropped when the board stopped its motors: nothing resumed.
     assert controller.arbiter.active_source(time.monotonic()) is None
