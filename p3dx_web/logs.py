@@ -57,7 +57,7 @@ class RepeatLimiter:
             return
         repeats = last[1] if last is not None else 0
         if repeats:
-            message += f" (and {repeats} more like it in the last {self.interval:.0f} s)"
+            message += f" (and {repeats} more like it in the last {self.interval:g} s)"
         self._last[key] = (now, 0)
         self.logger.log(level, message, *args)
 

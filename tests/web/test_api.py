@@ -81,6 +81,14 @@ BAD_CONFIG = [
     ("/api/config/robot", {**ROBOT, "baseline": 1e39}),
     ("/api/config/robot", {**ROBOT, "baseline": "wide"}),
     ("/api/config/led", {**LED, "update_period": 0}),
+    # Accepted by the firmware, but its LED init then refuses Run until a reset (item 7)
+    ("/api/config/led", {**LED, "voltage_red": 0.0}),
+    ("/api/config/led", {**LED, "voltage_orange": -1.0}),
+    ("/api/config/led", {**LED, "voltage_red": 1e-46}),  # 0 as a float32
+    ("/api/config/led", {**LED, "voltage_hysteresis": -0.01}),
+    # Accepted, but stored as a negative i32 (item 12)
+    ("/api/config/robot", {**ROBOT, "ticks_per_revolution_left": 2**31}),
+    ("/api/config/robot", {**ROBOT, "ticks_per_revolution_right": 2**32 - 1}),
     ("/api/config/led", {**LED, "extra": 1}),
     ("/api/config/pid", {"left": GAINS, "right": GAINS}),
     ("/api/config/pid", {"left": GAINS, "right": GAINS, "cross": {**GAINS, "integral": 1e40}}),
