@@ -59,7 +59,10 @@ export function webSocketUrl(path) {
 /** Human-readable text for an API result: the firmware result name, or the error detail. */
 export function describeResult(result) {
   const body = result.body ?? {};
-  if (typeof body.result === "string") return body.result;
+  if (typeof body.result === "string") {
+    // Refused by the server before the wire: its reason says what to do instead.
+    return body.sent === false && body.detail ? `${body.result}: ${body.detail}` : body.result;
+  }
   if (result.status === 0) return body.detail;
   const detail = body.detail ?? body.message;
   if (Array.isArray(detail)) {

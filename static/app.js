@@ -2,6 +2,7 @@
 
 import { ReconnectingSocket, accessToken, callApi, describeResult } from "./api.js";
 import { setupConfigForms } from "./config.js";
+import { setupFirmwareNotes } from "./firmware.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
 import { KeyboardInput } from "./keyboard.js";
@@ -272,6 +273,7 @@ async function loadInfo() {
     speedSlider.value = String(limits.max_linear / 2);
   }
   if (state.info.viser_url) $("viser-frame").src = sceneUrl(state.info.viser_url);
+  setupFirmwareNotes(state.info, showMessage);
   const demo = state.info.demo ? " · demo (emulated robot)" : "";
   $("about").textContent = `p3dx-web ${state.info.version ?? ""}${demo} · poll ${state.info.poll_hz ?? "?"} Hz`;
   if (state.info.token_required && !accessToken()) {
