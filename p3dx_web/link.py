@@ -303,10 +303,8 @@ class RobotLink:
     def _transact_retrying(self, request: Request) -> Response | None:
         """One transaction; an Emergency_Begin that drew no answer is sent twice more."""
         answer = self._transact(request)
-        for _ in range(2):
-            if answer is not None or not isinstance(request, EmergencyBegin):
-                break
-            answer = self._transact(request)
+        for _ in range(2 if isinstance(request, EmergencyBegin) and answer is None else 0):
+            answer = answer or self._transact(request)
         return answer
 
     def _run_followups(self, followup: Followup) -> None:

@@ -284,8 +284,10 @@ class RobotController:
         self._loop.call_soon_threadsafe(self.state_changed)
 
     def _on_link_event(self, event: LinkEvent) -> None:
+        # A UART error stops the motors for one control tick only (the link sends zero after
+        # it); the fault pin for good. Either way no held command resumes by itself.
         with self._lock:
-            self.arbiter.clear()  # the firmware stopped the motors: nothing resumes by itself
+            self.arbiter.clear()
             self.arbiter.mark_zero_pending()
         self._loop.call_soon_threadsafe(self._publish_event, event.as_dict())
 
