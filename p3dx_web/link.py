@@ -12,6 +12,8 @@ realigning the board's window are `wire.FramedPort`'s job. If the port fails, pe
 requests fail with `LinkClosed` and the port is reopened with backoff; on the way back up the
 link learns the mode by probing, zero first (Emergency_Begin first if the e-stop is latched).
 The same re-learning follows a stall (the board may have reset) and a `run_on_link` action.
+Everything the link sees is told to one `LinkObserver` (the controller), which turns it into
+events for the outputs.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future
-from typing import Any
+from typing import Any, Protocol
 
 import serial
 
@@ -42,7 +44,7 @@ from protocol import (
 from .command import Twist
 from .link_queue import Job, LinkQueue, fail
 from .logs import RepeatLimiter, os_reason
-from .mode import STATUS_TYPES, Followup, ModeTracker, RobotMode
+from .mode import Followup, ModeTracker, RobotMode
 from .wire import FramedPort, LinkClosed, LinkError, LinkEvent, LinkStats, LinkTimeout
 
 __all__ = ["LinkClosed", "LinkError", "LinkEvent", "LinkStats", "LinkTimeout", "RobotLink"]
@@ -50,9 +52,23 @@ __all__ = ["LinkClosed", "LinkError", "LinkEvent", "LinkStats", "LinkTimeout", "
 RECENT_EVENTS = 20
 log = logging.getLogger(__name__)
 
-OdometryListener = Callable[[Response, float, bool], None]
-ResultListener = Callable[[Request, Response], None]
 VelocityProvider = Callable[[float], Twist | None]
+
+
+class LinkObserver(Protocol):
+    """What the link tells its owner, from the link thread (each call must be quick)."""
+
+    def on_exchange(self, request: Request, answer: Response | None, stamp: float) -> None:
+        """request went out; answer is None when none came (timeout); stamp is Unix time."""
+
+    def on_state(self) -> None:
+        """Connected, ready or the inferred mode changed."""
+
+    def on_unsolicited(self, event: LinkEvent) -> None:
+        """The board sent a frame nobody asked for (fault pin, UART error)."""
+
+    def on_wire(self, direction: str, data: bytes) -> None:
+        """Bytes written ("tx") or read ("rx") on the port, as they were."""
 
 
 class RobotLink:
@@ -82,8 +98,6 @@ class RobotLink:
         """True once the link-up sequence (e-stop, zero probe, profile) has run."""
         self.estop_latched = False
         self.probe_led = DEFAULT_LED
-        self.first_status = True
-        """The next status answer is the first since link-up: its delta_millis means nothing."""
         self._wire: FramedPort | None = None
         self._queue = LinkQueue(1.0 / poll_hz)
         self._zero_after_event = False
@@ -94,10 +108,10 @@ class RobotLink:
         meant to stop the robot must go out again, not count as sent."""
         self.estop_requested: Callable[[str], None] | None = None
         """Called (link thread) with the reason when the link latched the e-stop by itself."""
-        self._odometry_listeners: list[OdometryListener] = []
-        self._result_listeners: list[ResultListener] = []
-        self._state_listeners: list[Callable[[], None]] = []
-        self._event_listeners: list[Callable[[LinkEvent], None]] = []
+        self.observer: LinkObserver | None = None
+        """Set once, before start(); told every exchange, state change and wire byte."""
+        self.last_error: str | None = None
+        """Why the port last failed to open or went down (the OS reason)."""
         self.events: deque[LinkEvent] = deque(maxlen=RECENT_EVENTS)
         """The most recent unsolicited frames, oldest first."""
         self._thread = threading.Thread(target=self._run, name="p3dx-link", daemon=True)
@@ -106,23 +120,6 @@ class RobotLink:
     def mode(self) -> RobotMode:
         """The firmware's mode as inferred so far."""
         return self.tracker.mode
-
-    def add_odometry_listener(self, listener: OdometryListener) -> None:
-        """Call listener(status, unix_stamp, first) (link thread) for every status answer;
-        first: the first since link-up, whose delta_millis counts from the board's reset."""
-        self._odometry_listeners.append(listener)
-
-    def add_result_listener(self, listener: ResultListener) -> None:
-        """Call listener(request, answer) from the link thread for every answered request."""
-        self._result_listeners.append(listener)
-
-    def add_state_listener(self, listener: Callable[[], None]) -> None:
-        """Call listener() from the link thread when connected or mode change."""
-        self._state_listeners.append(listener)
-
-    def add_event_listener(self, listener: Callable[[LinkEvent], None]) -> None:
-        """Call listener(event) from the link thread for every unsolicited frame."""
-        self._event_listeners.append(listener)
 
     def start(self) -> None:
         """Start the link thread (it opens the port and keeps it open)."""
@@ -198,12 +195,14 @@ class RobotLink:
                 self.url, baudrate=self._baudrate, timeout=0.005, write_timeout=1.0
             )
         except (serial.SerialException, OSError, ValueError) as exc:
+            self.last_error = os_reason(exc)
             self._repeats.log(logging.WARNING, "open", "cannot open %s: %s (retrying)",
                               self.url, os_reason(exc))
             return False
         self._repeats.forget("open")
         self._wire = FramedPort(port, crc=self._crc, timeout=self._timeout, stats=self.stats,
-                                on_event=self._on_unsolicited)
+                                on_event=self._on_unsolicited, tap=self._on_wire)
+        self.last_error = None
         return True
 
     def _link_up(self) -> None:
@@ -220,7 +219,6 @@ class RobotLink:
             self._wire.recovered = False
         self.tracker.reset()
         self.profile_pending = bool(self.profile)
-        self.first_status = True
         self._notify_state()
         if self.estop_latched:
             self._execute(Job(EmergencyBegin()))
@@ -239,6 +237,7 @@ class RobotLink:
         job.futures[0].set_result(result)
 
     def _link_down(self, exc: BaseException) -> None:
+        self.last_error = os_reason(exc)
         wire, self._wire = self._wire, None
         if wire is not None:
             wire.close()
@@ -351,22 +350,15 @@ class RobotLink:
         unconfirmed = answer is None or answer.result != Result.Ok
         if unconfirmed and isinstance(request, RunSetVelocity) and self.velocity_unconfirmed:
             self.velocity_unconfirmed()
-        if answer is None:
-            return None
-        if isinstance(request, ConfigLed) and answer.result == Result.Ok:
+        if answer is not None and isinstance(request, ConfigLed) and answer.result == Result.Ok:
             self.probe_led = request
-        for result_listener in self._result_listeners:
-            result_listener(request, answer)
-        if request.type in STATUS_TYPES and answer.result == Result.Ok:
-            first, self.first_status = self.first_status, False
-            stamp = time.time()
-            for listener in self._odometry_listeners:
-                listener(answer, stamp, first)
+        if self.observer is not None:
+            self.observer.on_exchange(request, answer, time.time())
         return answer
 
     def _notify_state(self) -> None:
-        for listener in self._state_listeners:
-            listener()
+        if self.observer is not None:
+            self.observer.on_state()
 
     def _on_unsolicited(self, frame: Response) -> None:
         event = LinkEvent.of(frame, time.time())
@@ -374,6 +366,10 @@ class RobotLink:
         self._zero_after_event = True
         self._repeats.log(logging.WARNING, f"event:{event.result}",
                           "unsolicited frame from the board: %s", event.result)
-        for listener in self._event_listeners:
-            listener(event)
+        if self.observer is not None:
+            self.observer.on_unsolicited(event)
+
+    def _on_wire(self, direction: str, data: bytes) -> None:
+        if self.observer is not None:
+            self.observer.on_wire(direction, data)
 

@@ -2,15 +2,16 @@
 
 It joins the link (thread) to the arbiter and the API: velocity commands go through the
 `CommandArbiter` under a lock (the link thread asks it for the next velocity each poll),
-answers update the last accepted config, and odometry, state changes and link events
-(fault pin, UART errors: every held command is dropped, zero goes out) are handed to the
-event loop with `call_soon_threadsafe` and fanned out to subscribers.
+answers update the last accepted config, and it is the link's one observer: odometry, state
+changes, link events (fault pin, UART errors: every held command is dropped, zero goes out),
+commands on the wire, accepted configuration and raw wire bytes become typed events on
+`self.bus` (`events.py`), which every output listens to.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
+import dataclasses
 import logging
 import threading
 import time
@@ -31,18 +32,21 @@ from protocol import (
     Response,
     Result,
     RunSetVelocity,
+    crc_ok,
     heading_from_orientation,
     yaw_quaternion,
 )
 
+from . import events
 from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
+from .events import EventBus
 from .firmware_guard import BoardHealth
 from .link import LinkClosed, LinkEvent, RobotLink
-from .mode import RobotMode
+from .mode import STATUS_TYPES, RobotMode
 from .settings import Settings
 
-ODOMETRY_QUEUE_SIZE = 16
 log = logging.getLogger(__name__)
+CONFIG_KINDS: dict[type, str] = {ConfigRobot: "robot", ConfigPid: "pid", ConfigLed: "led"}
 
 
 class CommandRefused(Exception):
@@ -85,7 +89,8 @@ class RobotController:
         )
         self.config = AcceptedConfig()
         self.health = BoardHealth()
-        self._was_connected = False
+        self._first_status = True
+        """The next status answer is the first since link-up (or a power cycle)."""
         self.wire_command = WireCommand()
         self.latest_odometry: dict[str, Any] | None = None
         self.latch_source: str | None = None
@@ -93,17 +98,14 @@ class RobotController:
         """Counts latches, so a release racing a newer latch does not undo it."""
         self.driver: str | None = None
         self._seq = 0
-        self._odometry_queues: set[asyncio.Queue[str]] = set()
-        self._state_listeners: list[Callable[[], None]] = []
-        self._pose_listeners: list[Callable[[float, float, float], None]] = []
-        self._event_listeners: list[Callable[[dict[str, Any]], None]] = []
+        self.bus = EventBus(loop)
+        """Every output listens here (`events.Listener`); nothing else is told anything."""
+        self._seen_mode = RobotMode.UNKNOWN
+        self._seen_connected = False
         link.velocity_provider = self._provide_velocity
         link.velocity_unconfirmed = self._zero_again
         link.estop_requested = self._on_link_latched
-        link.add_result_listener(self._on_result)
-        link.add_odometry_listener(self._on_status)
-        link.add_state_listener(self._on_link_state)
-        link.add_event_listener(self._on_link_event)
+        link.observer = self
 
     @property
     def mode(self) -> RobotMode:
@@ -114,27 +116,9 @@ class RobotController:
         """Send one request through the link and await the board's answer."""
         return await asyncio.wrap_future(self.link.submit(request, urgent=urgent))
 
-    def add_state_listener(self, listener: Callable[[], None]) -> None:
-        """Call listener() on the event loop when mode, connection, e-stop or driver change."""
-        self._state_listeners.append(listener)
-
-    def add_event_listener(self, listener: Callable[[dict[str, Any]], None]) -> None:
-        """Call listener(event) on the event loop for each unsolicited frame (`LinkEvent`)."""
-        self._event_listeners.append(listener)
-
-    def add_pose_listener(self, listener: Callable[[float, float, float], None]) -> None:
-        """Call listener(x, y, theta) on the event loop for each new odometry."""
-        self._pose_listeners.append(listener)
-
-    def remove_pose_listener(self, listener: Callable[[float, float, float], None]) -> None:
-        """Stop calling listener."""
-        if listener in self._pose_listeners:
-            self._pose_listeners.remove(listener)
-
     def state_changed(self) -> None:
-        """Tell state listeners (call on the event loop)."""
-        for listener in self._state_listeners:
-            listener()
+        """Tell every output that mode, connection, e-stop or driver may have changed."""
+        self.bus.publish(events.StateChanged(time.time()))
 
     # ---- velocity commands ----
 
@@ -193,12 +177,13 @@ class RobotController:
             self.link.drop_velocity()
             self.latch_source = source
             log.warning("e-stop latched by %s", source)
+            self.bus.publish(events.EstopChanged(time.time(), True, source))
             self._loop.call_soon(self.state_changed)
             try:
                 return await self.request(EmergencyBegin(), urgent=True)
             except LinkClosed:
-                log.warning("e-stop latched with the link down: Emergency_Begin goes out first "
-                            "when it returns")
+                log.warning("e-stop latched with the link down: Emergency_Begin goes out "
+                            "first when it returns")
                 return None
         if not self.link.connected:
             raise LinkClosed("the serial link is down; the e-stop stays latched")
@@ -211,6 +196,7 @@ class RobotController:
         self.link.estop_latched = False
         self.latch_source = None
         log.warning("e-stop released by %s (%s)", source, Result(answer.result).name)
+        self.bus.publish(events.EstopChanged(time.time(), False, source))
         self.state_changed()
         return answer
 
@@ -220,9 +206,14 @@ class RobotController:
             self.arbiter.latch()
             self._latches += 1
         self.latch_source = "firmware"
-        self._loop.call_soon_threadsafe(
-            self._publish_event, {"kind": "estop_latched", "source": "firmware",
-                                  "message": reason, "stamp": time.time()})
+        stamp = time.time()
+        self.bus.publish(events.EstopChanged(stamp, True, "firmware"))
+        self._notice("estop_latched", reason, stamp)
+
+    def _notice(self, kind: str, message: str, stamp: float) -> None:
+        """Tell the operator (an event on /ws/teleop) something the server did or found."""
+        self.bus.publish(events.LinkNotice(stamp, {"kind": kind, "message": message,
+                                                   "stamp": stamp}))
 
     async def power_cycle(self, power_cycle: Callable[[], object]) -> None:
         """Power-cycle the (emulated) board on the link thread; the link then re-learns it."""
@@ -230,10 +221,11 @@ class RobotController:
             power_cycle()
             self.config = AcceptedConfig()
             self.health.powered_up()
+            self._first_status = True
             log.warning("the board was power-cycled: re-learning its mode")
 
         await asyncio.wrap_future(self.link.run_on_link(action))
-        self._loop.call_soon(self.state_changed)
+        self.state_changed()
 
     def warnings(self) -> list[str]:
         """What the operator must know before expecting the robot to move."""
@@ -246,22 +238,24 @@ class RobotController:
         return {"active": self.arbiter.latched or in_emergency,
                 "latched": self.arbiter.latched, "source": source}
 
-    # ---- link thread callbacks ----
+    # ---- the link's observer (link thread) ----
 
-    def _on_result(self, request: Request, answer: Response) -> None:
+    def on_exchange(self, request: Request, answer: Response | None, stamp: float) -> None:
+        """Config accepted, command on the wire, odometry: each becomes an event."""
+        if self.bus.wants(events.Exchange):
+            self.bus.publish(events.Exchange(stamp, request, answer))
+        if answer is None:
+            return
         reason = self.health.observe(request, answer)
         if reason is not None:
             log.error("%s", reason)
-            self._loop.call_soon_threadsafe(
-                self._publish_event, {"kind": "board_needs_reset", "message": reason,
-                                      "stamp": time.time()})
-        if answer.result == Result.Ok:
-            if isinstance(request, ConfigRobot):
-                self.config.robot = request
-            elif isinstance(request, ConfigPid):
-                self.config.pid = request
-            elif isinstance(request, ConfigLed):
-                self.config.led = request
+            self._notice("board_needs_reset", reason, stamp)
+        ok = answer.result == Result.Ok
+        kind = CONFIG_KINDS.get(type(request))
+        if ok and kind is not None:
+            setattr(self.config, kind, request)
+            self.bus.publish(events.ConfigAccepted(stamp, kind,  # type: ignore[arg-type]
+                                                   _fields(request)))
         if isinstance(request, RunSetVelocity):
             with self._lock:
                 output, source = self.arbiter.output, self.arbiter.output_source
@@ -269,70 +263,66 @@ class RobotController:
             self.wire_command = WireCommand(
                 request.linear, request.angular, source if mine else "server"
             )
+            if ok:
+                self.bus.publish(events.CommandSent(stamp, request.linear, request.angular,
+                                                    self.wire_command.source))
+        if ok and request.type in STATUS_TYPES:
+            self._on_status(answer, stamp)
 
-    def _on_link_state(self) -> None:
-        connected = self.link.connected
-        if connected and not self._was_connected:
-            self.health.lost_track()
-        self._was_connected = connected
-        self.health.seen_in(self.link.mode)
+    def on_state(self) -> None:
+        """The link came up, went down, or the mode changed: zero, and tell the outputs."""
         if not self.link.connected or self.link.mode is not RobotMode.RUN:
             with self._lock:
                 self.arbiter.clear()  # nothing resumes by itself after this
                 self.arbiter.mark_zero_pending()
             self.link.drop_velocity()
-        self._loop.call_soon_threadsafe(self.state_changed)
+        stamp = time.time()
+        connected, mode = self.link.connected, self.mode
+        self.health.seen_in(mode)
+        if connected != self._seen_connected:
+            self._seen_connected = connected
+            if connected:  # a new link: what was set on the board before is not known
+                self.health.lost_track()
+                self._first_status = True
+            self.bus.publish(events.LinkStatus(stamp, connected, self.link.url,
+                                               None if connected else self.link.last_error))
+        if mode is not self._seen_mode:
+            previous, self._seen_mode = self._seen_mode, mode
+            self.bus.publish(events.ModeChanged(stamp, mode.value, previous.value))
+        self.bus.publish(events.StateChanged(stamp))
 
-    def _on_link_event(self, event: LinkEvent) -> None:
-        # A UART error stops the motors for one control tick only (the link sends zero after
-        # it); the fault pin for good. Either way no held command resumes by itself.
+    def on_unsolicited(self, event: LinkEvent) -> None:
+        """The fault pin stopped the motors for good, a UART error for one control tick only
+        (the link sends zero after it): either way no held command resumes by itself."""
         with self._lock:
             self.arbiter.clear()
             self.arbiter.mark_zero_pending()
-        self._loop.call_soon_threadsafe(self._publish_event, event.as_dict())
+        self.bus.publish(events.LinkNotice(event.stamp, event.as_dict()))
 
-    def _publish_event(self, event: dict[str, Any]) -> None:
-        for listener in self._event_listeners:
-            listener(event)
+    def on_wire(self, direction: str, data: bytes) -> None:
+        """Raw bytes, published only while some output (a recorder) wants them."""
+        if not self.bus.wants(events.WireFrame):
+            return
+        ok = direction == "tx" or crc_ok(data)
+        self.bus.publish(events.WireFrame(time.time(), direction,  # type: ignore[arg-type]
+                                          data, ok))
 
-    def _on_status(self, status: Response, stamp: float, first: bool) -> None:
+    def _on_status(self, status: Response, stamp: float) -> None:
         self._seq += 1
         message = odometry_json(status, stamp, self._seq)
-        if first:  # counted from the board's reset (firmware.md item 6): not a time step
+        if self._first_status:  # counted from the board's reset (firmware.md item 6)
+            self._first_status = False
             message["delta_ms"] = None
         command = self.wire_command
         message["command"] = {"linear": command.linear, "angular": command.angular,
                               "source": command.source}
-        self._loop.call_soon_threadsafe(self._publish, message)
-
-    def _publish(self, message: dict[str, Any]) -> None:
         self.latest_odometry = message
-        encoded = json.dumps(message)
-        for queue in self._odometry_queues:
-            if queue.full():
-                queue.get_nowait()
-            queue.put_nowait(encoded)
-        pose = message["pose"]
-        for listener in self._pose_listeners:
-            try:
-                listener(pose["x"], pose["y"], pose["theta"])
-            except Exception:  # the scene must never stop the odometry stream
-                log.exception("pose listener failed")
+        self.bus.publish(events.Odometry(stamp, message))
 
-    def subscribe_odometry(self) -> asyncio.Queue[str]:
-        """A bounded queue of encoded odometry messages (the oldest dropped when full)."""
-        queue: asyncio.Queue[str] = asyncio.Queue(ODOMETRY_QUEUE_SIZE)
-        self._odometry_queues.add(queue)
-        return queue
 
-    @property
-    def odometry_subscribers(self) -> int:
-        """How many odometry streams are being fed."""
-        return len(self._odometry_queues)
-
-    def unsubscribe_odometry(self, queue: asyncio.Queue[str]) -> None:
-        """Stop feeding queue."""
-        self._odometry_queues.discard(queue)
+def _fields(request: Request) -> dict[str, Any]:
+    """A config request's fields by their firmware names."""
+    return dataclasses.asdict(request)
 
 
 def _consume(future: asyncio.Future[Response]) -> None:

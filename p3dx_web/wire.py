@@ -130,8 +130,11 @@ class FramedPort:
     """An open port plus the host-side framer; `transact` raises serial errors to the caller."""
 
     def __init__(self, port: serial.SerialBase, *, crc: bool, timeout: float,
-                 stats: LinkStats, on_event: Callable[[Response], None] | None = None) -> None:
+                 stats: LinkStats, on_event: Callable[[Response], None] | None = None,
+                 tap: Callable[[str, bytes], None] | None = None) -> None:
         self.port = port
+        self.tap = tap
+        """Told every byte written ("tx") and read ("rx"), as it was (for a recorder)."""
         self._crc = crc
         self._timeout = timeout
         self.stats = stats
@@ -165,8 +168,11 @@ class FramedPort:
         port = self.port
         if port.in_waiting:
             self._absorb(port.read(port.in_waiting))
-        port.write(self._status_frame if request.__class__ is RunGetStatus
-                   else encode(request, crc=self._crc))
+        frame = (self._status_frame if request.__class__ is RunGetStatus
+                 else encode(request, crc=self._crc))
+        port.write(frame)
+        if self.tap is not None:
+            self.tap("tx", frame)
         stats = self.stats
         stats.tx_frames += 1
         sent = time.monotonic()
@@ -239,6 +245,8 @@ class FramedPort:
         """Feed bytes to the framer; count; set unsolicited fault frames aside."""
         if not data:
             return []
+        if self.tap is not None:
+            self.tap("rx", data)
         answers: list[Response] = []
         stats, reader = self.stats, self._reader
         for message in reader.feed(data):
@@ -281,26 +289,31 @@ class FramedPort:
         port = self.port
         rtt = (self.stats.rtt_ms or 1000.0 * self._timeout) / 1000.0
         wait = min(self._timeout, max(FILLER_WAIT_MIN, 2.0 * rtt))
+        tap = self.tap
         for sent in range(1, MAX_FILLERS + 1):
             port.write(FILLER)
+            if tap is not None:
+                tap("tx", FILLER)
             self.stats.fillers += 1
             self.stats.last_realign_fillers = sent
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline:
                 first = port.read(max(1, port.in_waiting))
                 if first:
-                    self._finish_answer(len(first))
+                    self._finish_answer(first)
                     self._repeats.log(logging.INFO, "realign", "realigned the board's receive "
                                       "window with %d filler bytes", sent)
                     return
         self._repeats.log(logging.WARNING, "realign-failed", "%d filler bytes drew no answer: "
                           "the board may be silent", MAX_FILLERS)
 
-    def _finish_answer(self, have: int) -> None:
+    def _finish_answer(self, data: bytes) -> None:
         """Read the rest of the answer a filler drew (nothing may be sent before it is in)."""
         deadline = time.monotonic() + self._timeout
-        while have < FRAME_SIZE and time.monotonic() < deadline:
-            have += len(self.port.read(FRAME_SIZE - have))
+        while len(data) < FRAME_SIZE and time.monotonic() < deadline:
+            data += self.port.read(FRAME_SIZE - len(data))
+        if self.tap is not None:
+            self.tap("rx", data)
         time.sleep(min(self._timeout, SELF_HEAL_WAIT))  # a type-0 that might follow it
         if self.port.in_waiting:
             self._absorb(self.port.read(self.port.in_waiting))

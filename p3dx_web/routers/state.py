@@ -35,7 +35,7 @@ async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
 
 
 @router.get("/state")
-async def state(controller: Controller) -> dict[str, Any]:
+async def state(request: Request, controller: Controller) -> dict[str, Any]:
     """Mode, link counters (`stalled`: the board went silent), recent unsolicited frames
     (`events`: fault pin, UART errors), latest odometry, accepted config, command, e-stop."""
     link = controller.link
@@ -60,7 +60,7 @@ async def state(controller: Controller) -> dict[str, Any]:
         "needs_reset": controller.health.needs_reset,
         "warnings": controller.warnings(),
         "driver": controller.driver,
-        "odometry_clients": controller.odometry_subscribers,
+        "odometry_clients": request.app.state.odometry_fanout.clients,
     }
 
 

@@ -13,8 +13,14 @@ from emulator.transport import EmulatorHandle
 from p3dx_web.firmware_guard import DEFAULT_GAINS
 from protocol import DEFAULT_PID, MessageType
 
-from .conftest import controller_of, received_types, running_client, sent, server_settings, \
-    wait_for
+from .conftest import (
+    controller_of,
+    received_types,
+    running_client,
+    sent,
+    server_settings,
+    wait_for,
+)
 
 DEFAULT_GAINS_BODY = {name: {"proportional": DEFAULT_PID.left.proportional,
                              "integral": DEFAULT_PID.left.integral,
