@@ -74,9 +74,10 @@ class BoardHealth:
             return reason
         return None
 
-    def seen_in(self, mode: RobotMode) -> None:
-        """A broken board never reaches Config: seeing Config means it was reset."""
-        if mode is RobotMode.CONFIG:
+    def seen_in(self, mode: RobotMode, may_drive_in_config: bool) -> None:
+        """A board with its motors off never reaches Config: seeing Config means a reset —
+        unless it may be one the button's long press left driving there."""
+        if mode is RobotMode.CONFIG and not may_drive_in_config:
             self.needs_reset = None
 
     def powered_up(self) -> None:

@@ -30,10 +30,8 @@ from typing import Any, Protocol
 import serial
 
 from protocol import (
-    DEFAULT_LED,
     ConfigLed,
     EmergencyBegin,
-    MessageType,
     Request,
     Response,
     Result,
@@ -42,6 +40,7 @@ from protocol import (
 )
 
 from .command import Twist
+from .followups import Followups, send_retrying
 from .link_queue import Job, LinkQueue, fail
 from .logs import RepeatLimiter, os_reason
 from .mode import Followup, ModeTracker, RobotMode
@@ -88,16 +87,13 @@ class RobotLink:
         self._baudrate = baudrate
         self._crc = crc
         self._timeout = transaction_timeout
-        self.profile = list(profile or [])
-        self.profile_pending = False
-        """The profile is to be pushed when the board is next seen in Config."""
         self.stats = LinkStats()
         self.tracker = ModeTracker()
+        self.followups = Followups(self.tracker, list(profile or []), self._latched_by_itself)
         self.connected = False
         self.ready = False
         """True once the link-up sequence (e-stop, zero probe, profile) has run."""
         self.estop_latched = False
-        self.probe_led = DEFAULT_LED
         self._wire: FramedPort | None = None
         self._queue = LinkQueue(1.0 / poll_hz)
         self._zero_after_event = False
@@ -106,8 +102,9 @@ class RobotLink:
         self.velocity_unconfirmed: Callable[[], None] | None = None
         """Called when a SetVelocity drew no Ok (lost, UART error, refused): a zero that was
         meant to stop the robot must go out again, not count as sent."""
-        self.estop_requested: Callable[[str], None] | None = None
-        """Called (link thread) with the reason when the link latched the e-stop by itself."""
+        self.estop_requested: Callable[[str, bool], None] | None = None
+        """Called (link thread) with the reason, and whether the board needs a reset, when the
+        link latched the e-stop by itself."""
         self.observer: LinkObserver | None = None
         """Set once, before start(); told every exchange, state change and wire byte."""
         self.last_error: str | None = None
@@ -218,7 +215,7 @@ class RobotLink:
         if self._wire is not None:
             self._wire.recovered = False
         self.tracker.reset()
-        self.profile_pending = bool(self.profile)
+        self.followups.profile_pending = bool(self.followups.profile)
         self._notify_state()
         if self.estop_latched:
             self._execute(Job(EmergencyBegin()))
@@ -277,14 +274,14 @@ class RobotLink:
         """Send job's request (retrying an emergency once), run follow-ups, resolve futures."""
         mode_before = self.tracker.mode
         try:
-            answer = self._transact_retrying(job.request)
+            answer = send_retrying(job.request, self._transact)
         except BaseException as exc:
             fail(job, LinkClosed(f"serial link {self.url} went down: {exc}"))
             raise
-        self._run_followups(self.tracker.observe(job.request.type, answer))
+        self.followups.after(job.request, answer, self._transact)
         if self._zero_after_event and self.tracker.mode is RobotMode.RUN:
             self._zero_after_event = False
-            self._run_followups(Followup.ZERO_VELOCITY)
+            self.followups.run(Followup.ZERO_VELOCITY, self._transact)
         self._zero_after_event = False
         if self.tracker.mode is not mode_before:
             level = logging.DEBUG if self.tracker.mode is RobotMode.UNKNOWN else logging.INFO
@@ -299,49 +296,11 @@ class RobotLink:
             else:
                 future.set_result(answer)
 
-    def _transact_retrying(self, request: Request) -> Response | None:
-        """One transaction; an Emergency_Begin that drew no answer is sent twice more."""
-        answer = self._transact(request)
-        for _ in range(2 if isinstance(request, EmergencyBegin) and answer is None else 0):
-            answer = answer or self._transact(request)
-        return answer
-
-    def _run_followups(self, followup: Followup) -> None:
-        for _ in range(8):  # a probe chain is at most zero → LED → profile
-            if followup is Followup.NONE:
-                return
-            if followup is Followup.APPLY_PROFILE:
-                self._push_profile()
-                return
-            if followup is Followup.EMERGENCY_STOP:
-                self._latch_by_itself()
-                followup = self.tracker.observe(
-                    MessageType.Emergency_Begin, self._transact_retrying(EmergencyBegin()))
-                continue
-            probe: Request = (
-                RunSetVelocity(0.0, 0.0) if followup is Followup.ZERO_VELOCITY else self.probe_led
-            )
-            followup = self.tracker.observe(probe.type, self._transact(probe))
-
-    def _push_profile(self) -> None:
-        if not self.profile_pending:
-            return
-        answers = [(r, self._transact(r)) for r in self.profile]
-        for request, answer in answers:
-            self.tracker.observe(request.type, answer)
-        self.profile_pending = any(a is None or a.result != Result.Ok for _, a in answers)
-        log.log(logging.WARNING if self.profile_pending else logging.INFO, "profile pushed: %s",
-                ", ".join(f"{r.type.name} {Result(a.result).name if a else 'lost'}"
-                          for r, a in answers))
-
-    def _latch_by_itself(self) -> None:
-        reason = ("the board left Run by itself (watchdog, reset, or the button's long press, "
-                  "which leaves the motors driving): Emergency_Begin sent, e-stop latched")
+    def _latched_by_itself(self, reason: str, needs_reset: bool) -> None:
         self.estop_latched = True
         self._queue.drop_velocity("dropped: the board left Run by itself")
-        log.error("%s", reason)
         if self.estop_requested is not None:
-            self.estop_requested(reason)
+            self.estop_requested(reason, needs_reset)
 
     def _transact(self, request: Request) -> Response | None:
         """One request → one answer through the port (None after a timeout)."""
@@ -351,7 +310,7 @@ class RobotLink:
         if unconfirmed and isinstance(request, RunSetVelocity) and self.velocity_unconfirmed:
             self.velocity_unconfirmed()
         if answer is not None and isinstance(request, ConfigLed) and answer.result == Result.Ok:
-            self.probe_led = request
+            self.followups.probe_led = request
         if self.observer is not None:
             self.observer.on_exchange(request, answer, time.time())
         return answer

@@ -41,6 +41,7 @@ from . import events
 from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
 from .events import EventBus
 from .firmware_guard import BoardHealth
+from .followups import MAY_DRIVE_IN_CONFIG
 from .link import LinkClosed, LinkEvent, RobotLink
 from .mode import STATUS_TYPES, RobotMode
 from .settings import Settings
@@ -200,8 +201,10 @@ class RobotController:
         self.state_changed()
         return answer
 
-    def _on_link_latched(self, reason: str) -> None:
+    def _on_link_latched(self, reason: str, needs_reset: bool) -> None:
         """The link latched the e-stop by itself (the board left Run): latch here too."""
+        if needs_reset:
+            self.health.needs_reset = reason
         with self._lock:
             self.arbiter.latch()
             self._latches += 1
@@ -221,6 +224,7 @@ class RobotController:
             power_cycle()
             self.config = AcceptedConfig()
             self.health.powered_up()
+            self.link.followups.left_run_by_itself = False
             self._first_status = True
             log.warning("the board was power-cycled: re-learning its mode")
 
@@ -278,7 +282,10 @@ class RobotController:
             self.link.drop_velocity()
         stamp = time.time()
         connected, mode = self.link.connected, self.mode
-        self.health.seen_in(mode)
+        may_drive = self.link.followups.left_run_by_itself
+        self.health.seen_in(mode, may_drive)
+        if not may_drive and self.health.needs_reset == MAY_DRIVE_IN_CONFIG:
+            self.health.needs_reset = None
         if connected != self._seen_connected:
             self._seen_connected = connected
             if connected:  # a new link: what was set on the board before is not known

@@ -6,6 +6,7 @@ from typing import Any
 
 from fastapi import APIRouter
 from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
 
 from protocol import ModeChangeConfig, ModeChangeRun
 
@@ -49,7 +50,8 @@ async def set_mode(body: ModeRequest, controller: Controller,
 
 
 @router.post("/emergency", responses=REFUSED)
-async def emergency(body: EmergencyRequest, controller: Controller) -> dict[str, Any]:
+async def emergency(body: EmergencyRequest,
+                    controller: Controller) -> dict[str, Any] | JSONResponse:
     """Latch the e-stop (goes out ahead of everything) or release it (zeroes the setpoint).
 
     Latching always latches the server and answers 200: with the link down, `sent` is false,
@@ -63,7 +65,12 @@ async def emergency(body: EmergencyRequest, controller: Controller) -> dict[str,
                 controller.emergency_state(), "detail": (
                     "the link is down: the e-stop is latched on the server, and Emergency_Begin "
                     "goes out first when the link returns")}
-    return {**result_body(answer), "sent": True, "emergency": controller.emergency_state()}
+    out: dict[str, Any] = {**result_body(answer), "sent": True,
+                           "emergency": controller.emergency_state()}
+    if not body.active and controller.arbiter.latched:  # latched again before it was done
+        out["detail"] = controller.health.needs_reset or "latched again meanwhile"
+        return JSONResponse(out, status_code=409)
+    return out
 
 
 @router.post("/velocity", responses=REFUSED)

@@ -1,0 +1,106 @@
+"""`Followups`: what the link sends right after an answer, before anything else, so that the
+mode stays known and the robot safe (`mode.py` decides which; this module sends them).
+
+The zero after entering Run or leaving Emergency, the Config probe, the profile (whenever the
+board is next seen in Config with it pending), and Emergency_Begin when the board left Run by
+itself. An e-stop release that takes such a board back to Config is stopped again at once:
+if the user button's long press was what left Run, its motors restart at the last setpoint in
+Config, with no watchdog and nothing but Emergency to stop them (firmware.md, item 13).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+from protocol import (
+    DEFAULT_LED,
+    EmergencyBegin,
+    MessageType,
+    Request,
+    Response,
+    Result,
+    RunSetVelocity,
+)
+
+from .mode import Followup, ModeTracker, RobotMode
+
+Transact = Callable[[Request], Response | None]
+log = logging.getLogger("p3dx_web.link")
+
+LEFT_RUN = ("the board left Run by itself (its watchdog, a reset, or the user button's long "
+            "press, which leaves the motors driving with no watchdog): Emergency_Begin sent "
+            "and the e-stop latched")
+MAY_DRIVE_IN_CONFIG = (
+    "the release took the board back to Config, where its motors may be driving at the last "
+    "setpoint (the button's long press) with no way to stop them but Emergency: Emergency_Begin "
+    "sent again. Reset the board (power-cycle it), then release the e-stop.")
+
+
+def send_retrying(request: Request, transact: Transact) -> Response | None:
+    """One transaction; an Emergency_Begin that drew no answer is sent twice more."""
+    answer = transact(request)
+    for _ in range(2 if isinstance(request, EmergencyBegin) and answer is None else 0):
+        answer = answer or transact(request)
+    return answer
+
+
+class Followups:
+    """The tracker's follow-ups, sent through the link's `transact` (link thread only)."""
+
+    def __init__(self, tracker: ModeTracker, profile: list[Request],
+                 on_latch: Callable[[str, bool], None]) -> None:
+        self.tracker = tracker
+        self.profile = profile
+        self.profile_pending = False
+        """The profile is to be pushed when the board is next seen in Config."""
+        self.probe_led = DEFAULT_LED
+        """The Config probe: the last accepted Config_LED (the link keeps it up to date)."""
+        self.left_run_by_itself = False
+        """Latched because the board left Run by itself, and not known to be reset since."""
+        self._on_latch = on_latch
+
+    def after(self, request: Request, answer: Response | None, transact: Transact) -> None:
+        """Learn from one exchange, then send whatever it calls for."""
+        released = request.type is MessageType.Emergency_End and answer is not None
+        if released and answer.result == Result.Error_Command_NotAvailable:  # type: ignore[union-attr]
+            self.left_run_by_itself = False  # it had left Emergency by itself: a reset
+        self.run(self.tracker.observe(request.type, answer), transact)
+        if released and self.left_run_by_itself and self.tracker.mode is RobotMode.CONFIG:
+            self._latch(MAY_DRIVE_IN_CONFIG, True, transact)
+        if self.tracker.mode is RobotMode.RUN:
+            self.left_run_by_itself = False
+
+    def run(self, followup: Followup, transact: Transact) -> None:
+        """Send followup and the ones its answers call for (a chain of at most a few)."""
+        for _ in range(8):  # a probe chain is at most zero → LED → profile
+            if followup is Followup.NONE:
+                return
+            if followup is Followup.APPLY_PROFILE:
+                self._push_profile(transact)
+                return
+            if followup is Followup.EMERGENCY_STOP:
+                self.left_run_by_itself = True
+                self._latch(LEFT_RUN, False, transact)
+                return
+            probe: Request = (
+                RunSetVelocity(0.0, 0.0) if followup is Followup.ZERO_VELOCITY else self.probe_led
+            )
+            followup = self.tracker.observe(probe.type, transact(probe))
+
+    def _latch(self, reason: str, needs_reset: bool, transact: Transact) -> None:
+        log.error("%s", reason)
+        self._on_latch(reason, needs_reset)
+        answer = send_retrying(EmergencyBegin(), transact)
+        self.run(self.tracker.observe(MessageType.Emergency_Begin, answer), transact)
+
+    def _push_profile(self, transact: Transact) -> None:
+        if not self.profile_pending:
+            return
+        answers = [(r, transact(r)) for r in self.profile]
+        for request, answer in answers:
+            self.tracker.observe(request.type, answer)
+        self.profile_pending = any(a is None or a.result != Result.Ok for _, a in answers)
+        log.log(logging.WARNING if self.profile_pending else logging.INFO, "profile pushed: %s",
+                ", ".join(f"{r.type.name} {Result(a.result).name if a else 'lost'}"
+                          for r, a in answers))
