@@ -10,7 +10,7 @@ import pytest
 from emulator.transport import EmulatorHandle
 from protocol import MessageType
 from tests.reliability.faults import add_stray_byte, lose_one_byte
-from tests.reliability.scenarios import misalignment, to_run, truth_mode
+from tests.reliability.scenarios import logged, misalignment, to_run, truth_mode
 from tests.web.conftest import running_client, sent, server_settings, wait_for
 
 INJECTIONS: dict[str, tuple[Callable[[EmulatorHandle], Any], int]] = {
@@ -44,3 +44,28 @@ def test_one_byte_off_is_detected_realigned_and_the_link_carries_on(
     # Nothing but zeros and the ramp towards our one command ever reached the board.
     velocities = sent(board, MessageType.Run_SetVelocity)
     assert all(v.angular == 0.0 and 0.0 <= v.linear <= 0.1 for v in velocities)
+
+
+def test_two_or_more_bytes_off_heal_by_themselves_and_the_overrun_is_no_answer(
+    pty_board: EmulatorHandle
+) -> None:
+    """Off by 5: the next frame draws Error_UART_Crc, then a type-0 Overrun (firmware.md item
+    2); the board is aligned again, so no filler is sent and no answer is the type-0 frame."""
+    board = pty_board
+    with running_client(server_settings(board)) as client:
+        to_run(client)
+        controller, log = logged(client)
+        stats = controller.link.stats
+        with board.lock:
+            board.emulator.feed(b"\x00" * 5)
+        wait_for(lambda: stats.self_realigns >= 1, what="the board healing itself")
+        answer = client.post("/api/velocity", json={"linear": 0.1, "angular": 0.0})
+        wait_for(lambda: board.emulator.setpoints[0] > 0.0, what="the command to arrive")
+        state = client.get("/api/state").json()
+    assert answer.status_code == 200, answer.text
+    assert state["link"]["realigns"] == 0 and state["link"]["fillers"] == 0
+    assert state["link"]["uart_errors"] >= 1 and state["link"]["board_crc_errors"] >= 1
+    assert all(a.type is MessageType.Response for _, _, a in log.answers)
+    assert state["mode"] == "run" == truth_mode(board)
+    with board.lock:
+        assert board.emulator.pending_bytes == 0

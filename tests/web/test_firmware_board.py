@@ -1,0 +1,167 @@
+"""The server against the faithful emulator's bugs through the wire: Run → Config breaking
+the motors, the button's long press, a UART error that stops nothing, the demo's power cycle."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+from fastapi.testclient import TestClient
+
+from emulator import Emulator, EmulatorConfig, Mode
+from emulator.transport import EmulatorHandle, serve_pty
+from p3dx_web.app import create_app
+from p3dx_web.followups import MAY_DRIVE_IN_CONFIG
+from p3dx_web.settings import Settings
+from protocol import MessageType, Result
+
+from .conftest import (
+    BASE_URL,
+    controller_of,
+    received_types,
+    running_client,
+    server_settings,
+    wait_for,
+)
+
+
+def to_run(client: TestClient) -> None:
+    response = client.post("/api/mode", json={"mode": "run"})
+    assert response.status_code == 200, response.text
+
+
+def drive(client: TestClient, linear: float = 0.2) -> None:
+    response = client.post("/api/velocity", json={"linear": linear, "angular": 0.0})
+    assert response.status_code == 200, response.text
+
+
+def next_event(socket: object, kind: str) -> dict[str, object]:
+    while True:
+        message = socket.receive_json()  # type: ignore[attr-defined]
+        if message.get("type") == "event" and message.get("kind") == kind:
+            return dict(message)
+
+
+@pytest.fixture
+def fixed_board() -> Iterator[EmulatorHandle]:
+    handle = serve_pty(Emulator(EmulatorConfig(watchdog_ms=500, firmware="fixed")))
+    yield handle
+    handle.close()
+
+
+def test_fixed_firmware_lets_run_to_config_through(fixed_board: EmulatorHandle) -> None:
+    with running_client(server_settings(fixed_board, firmware="fixed")) as client:
+        to_run(client)
+        response = client.post("/api/mode", json={"mode": "config"})
+        state = client.get("/api/state").json()
+    assert response.status_code == 200 and response.json()["result"] == "Ok"
+    assert state["mode"] == "config" and state["needs_reset"] is None
+    assert fixed_board.emulator.mode is Mode.CONFIG
+
+
+def test_error_hal_after_run_to_config_says_motors_off_and_refuses_velocity(
+    board: EmulatorHandle
+) -> None:
+    # A server told the firmware is fixed, on a stock board: the Error_Hal comes back.
+    with running_client(server_settings(board, firmware="fixed")) as client, \
+            client.websocket_connect("ws://127.0.0.1:8000/ws/teleop") as teleop:
+        to_run(client)
+        drive(client)
+        response = client.post("/api/mode", json={"mode": "config"})
+        notice = next_event(teleop, "board_needs_reset")
+        state = client.get("/api/state").json()
+        velocity = client.post("/api/velocity", json={"linear": 0.2, "angular": 0.0})
+    assert response.status_code == 409
+    assert response.json()["result"] == "Error_Hal"
+    assert "until the board is reset" in response.json()["detail"]
+    assert state["mode"] == "run" and "until the board is reset" in state["needs_reset"]
+    assert state["needs_reset"] in state["warnings"]
+    assert "until the board is reset" in str(notice["message"])
+    assert velocity.status_code == 409 and velocity.json()["sent"] is False
+    assert "reset" in velocity.json()["detail"]
+
+
+def test_long_press_in_run_is_stopped_with_emergency_begin_and_latched(
+    board: EmulatorHandle
+) -> None:
+    with running_client(server_settings(board)) as client, \
+            client.websocket_connect("ws://127.0.0.1:8000/ws/teleop") as teleop:
+        to_run(client)
+        drive(client)
+        wait_for(lambda: board.emulator.setpoints[0] > 0.0, what="motion")
+        with board.lock:
+            board.emulator.press_user_button(long=True)  # into Config, still driving
+            assert board.emulator.mode is Mode.CONFIG
+        wait_for(lambda: board.emulator.mode is Mode.EMERGENCY, what="Emergency_Begin")
+        notice = next_event(teleop, "estop_latched")
+        state = client.get("/api/state").json()
+        refused = client.post("/api/velocity", json={"linear": 0.1, "angular": 0.0})
+        # Releasing would take it back to Config with its motors restarted: stopped again.
+        release = client.post("/api/emergency", json={"active": False})
+        after = client.get("/api/state").json()
+    assert state["emergency"] == {"active": True, "latched": True, "source": "firmware"}
+    assert "long press" in str(notice["message"])
+    assert refused.status_code == 409
+    assert release.status_code == 409 and release.json()["detail"] == MAY_DRIVE_IN_CONFIG
+    assert after["emergency"]["latched"] is True and after["needs_reset"] == MAY_DRIVE_IN_CONFIG
+    assert board.emulator.mode is Mode.EMERGENCY
+    types = received_types(board)
+    assert types.count(MessageType.Emergency_Begin) == 2
+
+
+def test_uart_error_is_not_a_stop_the_zero_goes_out(board: EmulatorHandle) -> None:
+    settings = server_settings(board, command_timeout=5.0)  # the command would hold 5 s
+    with running_client(settings) as client:
+        to_run(client)
+        drive(client)
+        wait_for(lambda: board.emulator.setpoints[0] > 0.0, what="motion")
+        with board.lock:
+            mark = len(board.emulator.received)
+            board.emulator.trigger_uart_error(Result.Error_UART_Noise)
+        wait_for(lambda: board.emulator.setpoints == (0.0, 0.0), what="the zero")
+        time.sleep(0.2)
+        with board.lock:
+            later = [f.message for f in list(board.emulator.received)[mark:] if f.message]
+            speeds = board.emulator.wheel_speeds
+    velocities = [m for m in later if m.type is MessageType.Run_SetVelocity]
+    assert velocities and (velocities[0].linear, velocities[0].angular) == (0.0, 0.0)
+    assert all(v.linear == 0.0 for v in velocities)  # the held command did not resume
+    assert board.emulator.mode is Mode.RUN
+    assert max(abs(s) for s in speeds) < 0.2  # slowing down, not driving on at 0.2 m/s
+
+
+@pytest.fixture
+def demo_client() -> Iterator[TestClient]:
+    with TestClient(create_app(Settings(demo=True, viser=False)), base_url=BASE_URL) as client:
+        controller = controller_of(client)
+        wait_for(lambda: controller.link.ready and controller.mode.value == "config",
+                 timeout=20.0, what="the demo up in Config")
+        yield client
+
+
+def test_demo_power_cycle_relearns_pushes_the_profile_and_moves_nothing(
+    demo_client: TestClient
+) -> None:
+    client = demo_client
+    handle = client.app.state.emulator  # type: ignore[attr-defined]
+    to_run(client)
+    drive(client)
+    wait_for(lambda: handle.emulator.setpoints[0] > 0.0, what="motion")
+    with handle.lock:
+        mark = len(handle.emulator.received)
+    response = client.post("/api/demo/power-cycle")
+    state = client.get("/api/state").json()
+    with handle.lock:
+        frames = list(handle.emulator.received)
+    after = [f.message for f in frames[mark if len(frames) >= mark else 0:] if f.message]
+    assert response.status_code == 200 and response.json()["mode"] == "config"
+    assert state["mode"] == "config" and state["configured"] is True
+    assert state["emergency"]["latched"] is False and state["needs_reset"] is None
+    assert MessageType.Config_PID in [m.type for m in after]  # the profile, pushed afresh
+    assert all(m.linear == 0.0 for m in after if m.type is MessageType.Run_SetVelocity)
+    assert handle.emulator.mode is Mode.CONFIG and handle.emulator.setpoints == (0.0, 0.0)
+    # Configure-then-Run works again afterwards.
+    to_run(client)
+    drive(client)
+    wait_for(lambda: handle.emulator.setpoints[0] > 0.0, what="motion after the power cycle")
