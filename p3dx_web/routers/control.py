@@ -49,9 +49,8 @@ async def set_mode(body: ModeRequest, controller: Controller,
     return ResultBody(**result_body(answer))  # type: ignore[arg-type]
 
 
-@router.post("/emergency", responses=REFUSED)
-async def emergency(body: EmergencyRequest,
-                    controller: Controller) -> dict[str, Any] | JSONResponse:
+@router.post("/emergency", responses=REFUSED, response_model=dict[str, Any])
+async def emergency(body: EmergencyRequest, controller: Controller) -> Any:
     """Latch the e-stop (goes out ahead of everything) or release it (zeroes the setpoint).
 
     Latching always latches the server and answers 200: with the link down, `sent` is false,
