@@ -58,8 +58,10 @@ def running_client(settings: Settings) -> Iterator[TestClient]:
     """The app with its lifespan running, once the link is up and the mode known."""
     with TestClient(create_app(settings), base_url=BASE_URL) as client:
         controller: RobotController = client.app.state.controller  # type: ignore[attr-defined]
-        wait_for(lambda: controller.link.ready and controller.mode.value != "unknown",
-                 what="link up and mode known")
+        wait_for(lambda: controller.link.ready and controller.mode.value != "unknown"
+                 and not (controller.mode.value == "config"
+                          and controller.link.followups.profile_pending),
+                 what="link up, mode known, the profile pushed if in Config")
         yield client
 
 

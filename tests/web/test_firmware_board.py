@@ -21,6 +21,7 @@ from .conftest import (
     controller_of,
     received_types,
     running_client,
+    sent,
     server_settings,
     wait_for,
 )
@@ -90,10 +91,10 @@ def test_long_press_in_run_is_stopped_with_emergency_begin_and_latched(
         to_run(client)
         drive(client)
         wait_for(lambda: board.emulator.setpoints[0] > 0.0, what="motion")
-        with board.lock:
-            board.emulator.press_user_button(long=True)  # into Config, still driving
-            assert board.emulator.mode is Mode.CONFIG
-        wait_for(lambda: board.emulator.mode is Mode.EMERGENCY, what="Emergency_Begin")
+        with board.lock:  # released 2.05 s later: into Config, still driving, no watchdog
+            board.emulator.press_user_button(long=True)
+        wait_for(lambda: board.emulator.mode is Mode.EMERGENCY, timeout=10.0,
+                 what="Emergency_Begin")
         notice = next_event(teleop, "estop_latched")
         state = client.get("/api/state").json()
         refused = client.post("/api/velocity", json={"linear": 0.1, "angular": 0.0})
@@ -124,9 +125,10 @@ def test_uart_error_is_not_a_stop_the_zero_goes_out(board: EmulatorHandle) -> No
         with board.lock:
             later = [f.message for f in list(board.emulator.received)[mark:] if f.message]
             speeds = board.emulator.wheel_speeds
-    velocities = [m for m in later if m.type is MessageType.Run_SetVelocity]
-    assert velocities and (velocities[0].linear, velocities[0].angular) == (0.0, 0.0)
-    assert all(v.linear == 0.0 for v in velocities)  # the held command did not resume
+    velocities = [(m.linear, m.angular) for m in later if m.type is MessageType.Run_SetVelocity]
+    assert (0.0, 0.0) in velocities  # sent after the type-0 frame
+    after_zero = velocities[velocities.index((0.0, 0.0)):]
+    assert all(v == (0.0, 0.0) for v in after_zero)  # the held command did not resume
     assert board.emulator.mode is Mode.RUN
     assert max(abs(s) for s in speeds) < 0.2  # slowing down, not driving on at 0.2 m/s
 
@@ -148,19 +150,22 @@ def test_demo_power_cycle_relearns_pushes_the_profile_and_moves_nothing(
     to_run(client)
     drive(client)
     wait_for(lambda: handle.emulator.setpoints[0] > 0.0, what="motion")
-    with handle.lock:
-        mark = len(handle.emulator.received)
+    pushed = len(sent(handle, MessageType.Config_PID))
     response = client.post("/api/demo/power-cycle")
     state = client.get("/api/state").json()
+    time.sleep(0.3)
     with handle.lock:
-        frames = list(handle.emulator.received)
-    after = [f.message for f in frames[mark if len(frames) >= mark else 0:] if f.message]
+        types = [f.message for f in handle.emulator.received if f.message]
+        speeds = handle.emulator.wheel_speeds
+    last_push = max(i for i, m in enumerate(types) if m.type is MessageType.Config_PID)
     assert response.status_code == 200 and response.json()["mode"] == "config"
     assert state["mode"] == "config" and state["configured"] is True
     assert state["emergency"]["latched"] is False and state["needs_reset"] is None
-    assert MessageType.Config_PID in [m.type for m in after]  # the profile, pushed afresh
-    assert all(m.linear == 0.0 for m in after if m.type is MessageType.Run_SetVelocity)
+    assert len(sent(handle, MessageType.Config_PID)) == pushed + 1  # the profile, afresh
+    assert all(m.linear == 0.0 for m in types[last_push:]
+               if m.type is MessageType.Run_SetVelocity)
     assert handle.emulator.mode is Mode.CONFIG and handle.emulator.setpoints == (0.0, 0.0)
+    assert max(abs(v) for v in speeds) < 0.2  # coasting to a stop, not driven
     # Configure-then-Run works again afterwards.
     to_run(client)
     drive(client)

@@ -103,6 +103,7 @@ def test_power_up_gains_say_not_configured_to_move(board: EmulatorHandle) -> Non
 def test_profile_is_pushed_on_leaving_emergency_into_config(board: EmulatorHandle) -> None:
     with board.lock:
         board.emulator.press_user_button()  # Emergency before the server starts (from Config)
+    wait_for(lambda: board.emulator.mode is Mode.EMERGENCY, what="the button press")
     with running_client(server_settings(board)) as client:
         assert client.get("/api/state").json()["mode"] == "emergency"
         assert not sent(board, MessageType.Config_PID)
