@@ -87,11 +87,13 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     app.state.emulator = None
     timeout = settings.transaction_timeout
     if settings.demo:
+        from emulator import Emulator, EmulatorConfig
         from emulator.transport import serve_pty
 
         sys.setswitchinterval(min(sys.getswitchinterval(), DEMO_SWITCH_INTERVAL))
         timeout = max(timeout, DEMO_TRANSACTION_TIMEOUT)
-        handle = serve_pty(baud=115200)
+        # The demo's board runs the firmware the server is told about (stock by default).
+        handle = serve_pty(Emulator(EmulatorConfig(firmware=settings.firmware)), baud=115200)
         stack.callback(handle.close)
         app.state.emulator = handle
         url = handle.url

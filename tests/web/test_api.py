@@ -163,17 +163,20 @@ def test_bad_velocity_is_422_and_nothing_is_sent(
     assert all((m.linear, m.angular) == (0.0, 0.0) for m in after)
 
 
-def test_forward_grows_x_and_left_turn_grows_theta(client: TestClient) -> None:
+def test_forward_grows_x_and_a_left_turn_is_ccw(client: TestClient) -> None:
     to_run(client)
     drive(client, 0.3, 0.0, 1.0)
     odometry = client.get("/api/odometry").json()
     assert odometry["pose"]["x"] > 0.1
     assert abs(odometry["pose"]["y"]) < 0.05
     assert odometry["frame_id"] == "odom" and odometry["child_frame_id"] == "base_link"
-    theta0 = odometry["pose"]["theta"]
     drive(client, 0.0, 1.0, 1.0)
     turned = client.get("/api/odometry").json()
-    assert turned["pose"]["theta"] > theta0 + 0.3
+    # The board turns left (CCW positive)...
+    assert turned["twist"]["angular"] > 0.3
+    # ...but its own heading moves only above ~7.3 rad/s (0.005 rad per 1465 Hz tick, firmware.md
+    # item 3), so the reported theta stays put; the quaternion follows whatever it reports.
+    assert abs(turned["pose"]["theta"]) < 0.05
     q = turned["pose"]["orientation"]
     assert q["z"] == pytest.approx(math.sin(turned["pose"]["theta"] / 2))
     assert q["w"] == pytest.approx(math.cos(turned["pose"]["theta"] / 2))

@@ -99,15 +99,16 @@ def test_damaged_line_is_counted_and_the_link_keeps_going() -> None:
     assert link.stats.tx_frames > link.stats.timeouts
 
 
-def test_unsolicited_fault_frame_is_counted_not_taken_as_an_answer(
-    tcp_board: EmulatorHandle,
-) -> None:
-    link = started(tcp_board.url)
+def test_unsolicited_fault_frame_is_counted_not_taken_as_an_answer() -> None:
+    # The stock firmware never sends it (firmware.md item 9); a fixed one does.
+    board = serve_tcp(emulator=Emulator(EmulatorConfig(watchdog_ms=2000, firmware="fixed")))
+    link = started(board.url)
     try:
         link.submit(ModeChangeRun()).result(timeout=5)
-        with tcp_board.lock:
-            tcp_board.emulator.trigger_motor_fault()
+        with board.lock:
+            board.emulator.trigger_motor_fault()
         wait_for(lambda: link.stats.faults == 1, what="the fault frame")
         assert link.connected
     finally:
         link.close()
+        board.close()
