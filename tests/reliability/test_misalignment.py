@@ -7,8 +7,10 @@ from typing import Any
 
 import pytest
 
-from emulator.transport import EmulatorHandle
+from emulator import Emulator, EmulatorConfig
+from emulator.transport import EmulatorHandle, serve_pty
 from protocol import MessageType
+from tests.reliability.conftest import WATCHDOG_MS
 from tests.reliability.faults import add_stray_byte, lose_one_byte
 from tests.reliability.scenarios import logged, misalignment, to_run, truth_mode
 from tests.web.conftest import running_client, sent, server_settings, wait_for
@@ -46,13 +48,12 @@ def test_one_byte_off_is_detected_realigned_and_the_link_carries_on(
     assert all(v.angular == 0.0 and 0.0 <= v.linear <= 0.1 for v in velocities)
 
 
-def test_two_or_more_bytes_off_heal_by_themselves_and_the_overrun_is_no_answer(
-    pty_board: EmulatorHandle
-) -> None:
+def test_two_or_more_bytes_off_heal_by_themselves_and_the_overrun_is_no_answer() -> None:
     """Off by 5: the next frame draws Error_UART_Crc, then a type-0 Overrun (firmware.md item
-    2); the board is aligned again, so no filler is sent and no answer is the type-0 frame."""
-    board = pty_board
-    with running_client(server_settings(board)) as client:
+    2); the board is aligned again, so no filler is sent and no answer is the type-0 frame.
+    The line is paced at 115200 baud: the overrun needs an answer that takes time to send."""
+    board = serve_pty(Emulator(EmulatorConfig(watchdog_ms=WATCHDOG_MS)), baud=115200)
+    with board, running_client(server_settings(board)) as client:
         to_run(client)
         controller, log = logged(client)
         stats = controller.link.stats

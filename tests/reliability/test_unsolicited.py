@@ -11,9 +11,10 @@ from collections.abc import Callable
 
 import pytest
 
-from emulator import Emulator
-from emulator.transport import EmulatorHandle
+from emulator import Emulator, EmulatorConfig
+from emulator.transport import serve_pty
 from protocol import MessageType, Result
+from tests.reliability.conftest import WATCHDOG_MS
 from tests.reliability.scenarios import logged, to_run, truth_mode
 from tests.web.conftest import running_client, server_settings, wait_for
 
@@ -32,13 +33,12 @@ def next_event(socket: object) -> dict[str, object]:
 
 
 @pytest.mark.parametrize("kind", sorted(TRIGGERS))
-def test_unsolicited_frame_is_an_event_not_the_next_answer(
-    pty_board: EmulatorHandle, kind: str
-) -> None:
-    board = pty_board
+def test_unsolicited_frame_is_an_event_not_the_next_answer(kind: str) -> None:
+    # A fixed firmware: the stock one never raises its fault pin (firmware.md item 9).
+    board = serve_pty(Emulator(EmulatorConfig(watchdog_ms=WATCHDOG_MS, firmware="fixed")))
     trigger, result = TRIGGERS[kind]
     settings = server_settings(board, transaction_timeout=1.0)  # the lock must not time out
-    with running_client(settings) as client, \
+    with board, running_client(settings) as client, \
             client.websocket_connect("ws://127.0.0.1:8000/ws/teleop") as teleop:
         to_run(client)
         controller, log = logged(client)
