@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -13,7 +14,7 @@ from protocol import MessageType
 from tests.reliability.conftest import WATCHDOG_MS
 from tests.reliability.faults import add_stray_byte, lose_one_byte
 from tests.reliability.scenarios import logged, misalignment, to_run, truth_mode
-from tests.web.conftest import running_client, sent, server_settings, wait_for
+from tests.web.conftest import controller_of, running_client, sent, server_settings, wait_for
 
 INJECTIONS: dict[str, tuple[Callable[[EmulatorHandle], Any], int]] = {
     "lost_byte": (lose_one_byte, 1),  # the board holds 40 bytes: one filler completes it
@@ -70,3 +71,23 @@ def test_two_or_more_bytes_off_heal_by_themselves_and_the_overrun_is_no_answer()
     assert state["mode"] == "run" == truth_mode(board)
     with board.lock:
         assert board.emulator.pending_bytes == 0
+
+
+def test_one_byte_ahead_on_a_paced_line_realigns_and_stays_aligned() -> None:
+    """At 115200 baud a byte sent while the board answers is held over and misaligns it by
+    one again (firmware.md item 2): the fillers wait for each whole answer, so one
+    realignment is enough and no CRC error follows it."""
+    board = serve_pty(Emulator(EmulatorConfig(watchdog_ms=WATCHDOG_MS)), baud=115200)
+    with board, running_client(server_settings(board)) as client:
+        to_run(client)
+        recovery = misalignment(client, board, add_stray_byte)
+        stats = controller_of(client).link.stats
+        errors = stats.board_crc_errors
+        answer = client.post("/api/velocity", json={"linear": 0.1, "angular": 0.0})
+        wait_for(lambda: board.emulator.setpoints[0] > 0.0, what="the command to arrive")
+        time.sleep(0.5)  # some 20 polls
+        state = client.get("/api/state").json()
+    assert answer.status_code == 200, answer.text
+    assert recovery.realigns == 1 and recovery.fillers == 40
+    assert state["link"]["board_crc_errors"] == errors  # aligned, and it stayed so
+    assert state["mode"] == "run" == truth_mode(board)
