@@ -170,3 +170,26 @@ def test_demo_power_cycle_relearns_pushes_the_profile_and_moves_nothing(
     to_run(client)
     drive(client)
     wait_for(lambda: handle.emulator.setpoints[0] > 0.0, what="motion after the power cycle")
+
+
+def test_demo_long_press_then_power_cycle_then_release_is_back_in_config(
+    demo_client: TestClient
+) -> None:
+    client = demo_client
+    handle = client.app.state.emulator  # type: ignore[attr-defined]
+    to_run(client)
+    drive(client)
+    with handle.lock:
+        handle.emulator.press_user_button(long=True)
+    wait_for(lambda: client.get("/api/state").json()["emergency"]["latched"], timeout=10.0,
+             what="the server's own e-stop")
+    refused = client.post("/api/emergency", json={"active": False})
+    cycled = client.post("/api/demo/power-cycle")
+    release = client.post("/api/emergency", json={"active": False})
+    state = client.get("/api/state").json()
+    assert refused.status_code == 409
+    assert cycled.status_code == 200
+    assert release.status_code == 200, release.text
+    assert state["mode"] == "config" and state["needs_reset"] is None
+    assert state["emergency"] == {"active": False, "latched": False, "source": None}
+    assert handle.emulator.mode is Mode.CONFIG
