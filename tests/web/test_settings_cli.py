@@ -64,3 +64,12 @@ def test_cli_refuses_a_bad_profile(tmp_path: Path, capsys: pytest.CaptureFixture
     profile.write_text(DEMO_PROFILE_PATH.read_text().replace("baseline = ", "baseline = -"))
     assert main(["--profile", str(profile), "--no-viser"]) == 2
     assert "baseline" in capsys.readouterr().err
+
+
+def test_firmware_is_stock_unless_told_fixed(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert settings_from_args([]).firmware == "stock"
+    assert settings_from_args(["--firmware", "fixed"]).firmware == "fixed"
+    monkeypatch.setenv("P3DX_FIRMWARE", "fixed")
+    assert settings_from_args([]).firmware == "fixed"
+    with pytest.raises(SystemExit):
+        settings_from_args(["--firmware", "patched"])
