@@ -131,7 +131,10 @@ def test_pid_form_shows_the_firmware_result(driving: Page, server: Server) -> No
     wait_until(lambda: "Not sent" in result.inner_text(), what="client-side validation")
     proportional.fill(kept)
 
-    driving.get_by_test_id("mode-config").click()
+    # This firmware cannot leave Run without a reset: the page says so by the forms, and in
+    # the demo its Power-cycle button resets the board into Config (profile pushed again).
+    assert "only before Run" in driving.get_by_test_id("config-note").inner_text()
+    driving.get_by_test_id("power-cycle").click()
     wait_until(lambda: server.state()["mode"] == "config", what="config mode")
     driving.get_by_test_id("pid-submit").click()
     wait_until(lambda: result.inner_text() == "Ok", what="Ok from the firmware")
