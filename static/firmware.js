@@ -1,19 +1,11 @@
-// What the stock firmware cannot do, said where it matters: config works only before Run,
-// and (demo only) a power-cycle button that resets the emulated board like its reset button.
+// The demo's Power-cycle button: resets the emulated board like the robot's reset button
+// (this firmware cannot leave Run for Config without one).
 
 import { callApi, describeResult } from "./api.js";
 
-const $ = (testid) => document.querySelector(`[data-testid="${testid}"]`);
-
-/** Show the config-before-Run note and, in demo, the power-cycle button; report via say(). */
-export function setupFirmwareNotes(info, say) {
-  const note = $("config-note");
-  if (note) {
-    note.hidden = info.firmware !== "stock";
-    note.textContent = "On this firmware, configuration works only before Run: leaving Run " +
-      "needs a reset of the board" + (info.demo ? " (Power-cycle above)." : " (its reset button).");
-  }
-  const button = $("power-cycle");
+/** In demo, show the power-cycle button by the mode controls; report through say(). */
+export function setupPowerCycle(info, say) {
+  const button = document.querySelector('[data-testid="power-cycle"]');
   if (!button || !info.demo) return;
   button.hidden = false;
   button.addEventListener("click", async () => {
