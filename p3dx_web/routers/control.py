@@ -72,8 +72,9 @@ async def emergency(body: EmergencyRequest, controller: Controller) -> Any:
                     "goes out first when the link returns")}
     out: dict[str, Any] = {**result_body(answer), "sent": True,
                            "emergency": controller.emergency_state()}
-    if not body.active and controller.arbiter.latched:  # latched again before it was done
-        out["detail"] = controller.health.needs_reset or "latched again meanwhile"
+    if not body.active and controller.arbiter.latched and controller.latch_source == "firmware":
+        # The server stopped it again itself: the release took it somewhere unsafe.
+        out["detail"] = controller.health.needs_reset
         return JSONResponse(out, status_code=409)
     return out
 
