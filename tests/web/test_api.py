@@ -177,8 +177,9 @@ def test_forward_grows_x_and_a_left_turn_is_ccw(client: TestClient) -> None:
     assert odometry["frame_id"] == "odom" and odometry["child_frame_id"] == "base_link"
     drive(client, 0.0, 1.0, 1.0)
     turned = client.get("/api/odometry").json()
-    # The board turns left (CCW positive)...
-    assert turned["twist"]["angular"] > 0.3
+    # The board turns left (CCW positive): right wheel forward, left back (ticks since the
+    # last status; the reported speed is one control tick's, 0 on about a third of them)...
+    assert turned["ticks"]["right"] > 0 > turned["ticks"]["left"]
     # ...but its own heading moves only above ~7.3 rad/s (0.005 rad per 1465 Hz tick, firmware.md
     # item 3), so the reported theta stays put; the quaternion follows whatever it reports.
     assert abs(turned["pose"]["theta"]) < 0.05
