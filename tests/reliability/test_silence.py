@@ -54,12 +54,15 @@ def test_silent_board_is_stalled_the_api_answers_and_the_link_recovers(
             assert next_state(teleop, stalled=True)["connected"] is True
             stalled_state = client.get("/api/state").json()
             health = [client.get("/api/health").status_code for _ in range(20)]
-            refused = client.post("/api/mode", json={"mode": "run"})
+            # A request that goes to the wire (the board, in Run, would refuse it: no change).
+            refused = client.put("/api/config/led", json={
+                "voltage_red": 11.5, "voltage_orange": 12.0, "voltage_hysteresis": 0.05,
+                "update_period": 200})
         wait_for(lambda: not stats.stalled and controller.mode.value != "unknown",
                  what="the link back from the stall")
         assert next_state(teleop, stalled=False)["mode"] in ("run", "unknown", "emergency")
         wait_for(lambda: controller.mode.value == truth_mode(board), what="mode re-learned")
-        # A hung board runs its backlog when it wakes (the mode request above included); on
+        # A hung board runs its backlog when it wakes (the request above included); on
         # this firmware Run → Config needs a reset, so the link shows it carries on by driving.
         if truth_mode(board) == "config":
             to_run(client)
