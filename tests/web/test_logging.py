@@ -15,7 +15,10 @@ from pathlib import Path
 import pytest
 import serial
 
+from emulator.transport import EmulatorHandle
 from p3dx_web.logs import RepeatLimiter, os_reason
+
+from .conftest import controller_of, running_client, server_settings, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 CLI = "from p3dx_web.cli import main; raise SystemExit(main())"
@@ -71,3 +74,22 @@ def test_repeats_are_held_back_and_counted(caplog: pytest.LogCaptureFixture) -> 
         limiter.log(logging.INFO, "k", "same thing")
     messages = [r.getMessage() for r in caplog.records]
     assert messages == ["same thing", "same thing (and 4 more like it in the last 0.2 s)"]
+
+
+def test_link_down_and_back_are_logged_with_the_reason(
+    board: EmulatorHandle, caplog: pytest.LogCaptureFixture
+) -> None:
+    with caplog.at_level(logging.INFO, logger="p3dx_web"), \
+            running_client(server_settings(board)) as client:
+        controller = controller_of(client)
+        client.post("/api/emergency", json={"active": True})
+        board.unplug()
+        wait_for(lambda: not controller.link.connected, what="link down")
+        board.replug()
+        wait_for(lambda: controller.link.ready, what="link back")
+    messages = [(r.levelname, r.getMessage()) for r in caplog.records]
+    down = [m for level, m in messages if m.startswith("link down") and level == "WARNING"]
+    assert down and "reconnecting" in down[0]
+    assert any(m.startswith("link up") and "(reconnect 1)" in m for _, m in messages)
+    assert any(level == "WARNING" and m == "e-stop latched by api" for level, m in messages)
+    assert any("profile pushed" in m for _, m in messages)
