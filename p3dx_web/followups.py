@@ -2,10 +2,11 @@
 mode stays known and the robot safe (`mode.py` decides which; this module sends them).
 
 The zero after entering Run or leaving Emergency, the Config probe, the profile (whenever the
-board is next seen in Config with it pending), and Emergency_Begin when the board left Run by
-itself. An e-stop release that takes such a board back to Config is stopped again at once:
-if the user button's long press was what left Run, its motors restart at the last setpoint in
-Config, with no watchdog and nothing but Emergency to stop them (firmware.md, item 13).
+board is next seen in Config with it pending, and again while a push lost an answer), and
+Emergency_Begin when the board left Run by itself. An e-stop release that takes such a board
+back to Config is stopped again at once: if the user button's long press was what left Run,
+its motors restart at the last setpoint in Config, with no watchdog and nothing but Emergency
+to stop them (firmware.md, item 13).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from protocol import (
     RunSetVelocity,
 )
 
+from .logs import RepeatLimiter
 from .mode import Followup, ModeTracker, RobotMode
 
 Transact = Callable[[Request], Response | None]
@@ -59,6 +61,7 @@ class Followups:
         self.left_run_by_itself = False
         """Latched because the board left Run by itself, and not known to be reset since."""
         self._on_latch = on_latch
+        self._repeats = RepeatLimiter(log)
 
     def after(self, request: Request, answer: Response | None, transact: Transact) -> None:
         """Learn from one exchange, then send whatever it calls for."""
@@ -70,6 +73,8 @@ class Followups:
             self._latch(MAY_DRIVE_IN_CONFIG, True, transact)
         if self.tracker.mode is RobotMode.RUN:
             self.left_run_by_itself = False
+        if self.profile_pending and self.tracker.mode is RobotMode.CONFIG:
+            self._push_profile(transact)  # a push that lost an answer is tried again
 
     def run(self, followup: Followup, transact: Transact) -> None:
         """Send followup and the ones its answers call for (a chain of at most a few)."""
@@ -101,6 +106,11 @@ class Followups:
         for request, answer in answers:
             self.tracker.observe(request.type, answer)
         self.profile_pending = any(a is None or a.result != Result.Ok for _, a in answers)
-        log.log(logging.WARNING if self.profile_pending else logging.INFO, "profile pushed: %s",
-                ", ".join(f"{r.type.name} {Result(a.result).name if a else 'lost'}"
-                          for r, a in answers))
+        results = ", ".join(f"{r.type.name} {Result(a.result).name if a else 'lost'}"
+                            for r, a in answers)
+        if self.profile_pending:
+            self._repeats.log(logging.WARNING, "profile", "profile not accepted (%s): trying "
+                              "again while the board is in Config", results)
+        else:
+            self._repeats.forget("profile")
+            log.info("profile pushed: %s", results)
