@@ -270,6 +270,21 @@ def test_losing_the_websocket_stops_and_reconnecting_never_moves(
     driving.keyboard.up("KeyW")
 
 
+def test_power_cycle_button_resets_the_demo_board_into_config(
+    driving: Page, server: Server
+) -> None:
+    """The demo's stand-in for the robot's reset button: Run → Config needs one on this firmware."""
+    button = driving.get_by_test_id("power-cycle")
+    assert button.is_visible()
+    button.click()
+    wait_until(lambda: server.state()["mode"] == "config", what="Config after the power cycle")
+    wait_until(lambda: "power-cycled" in driving.get_by_test_id("message").inner_text(),
+               what="the page saying so")
+    state = server.state()
+    assert state["configured"] is True and state["emergency"]["latched"] is False
+    assert server.is_stopped()
+
+
 def test_keys_typed_into_a_form_field_do_not_drive(driving: Page, server: Server) -> None:
     driving.get_by_test_id("config-robot").locator("summary").click()
     field = driving.get_by_test_id("robot-baseline")
