@@ -14,7 +14,7 @@ from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.app import create_app
 from p3dx_web.followups import MAY_DRIVE_IN_CONFIG
 from p3dx_web.settings import Settings
-from protocol import MessageType, Result
+from protocol import ConfigLed, MessageType, ModeChangeRun, Result, encode
 
 from .conftest import (
     BASE_URL,
@@ -193,3 +193,18 @@ def test_demo_long_press_then_power_cycle_then_release_is_back_in_config(
     assert state["mode"] == "config" and state["needs_reset"] is None
     assert state["emergency"] == {"active": False, "latched": False, "source": None}
     assert handle.emulator.mode is Mode.CONFIG
+
+
+def test_run_unreachable_after_a_bad_led_config_says_reset(board: EmulatorHandle) -> None:
+    """Another host stored LED voltage 0 and tried Run (firmware.md item 7): every later
+    ModeChange_Run fails, even after a valid Config_LED; the server says a reset is needed."""
+    with board.lock:
+        board.emulator.feed(encode(ConfigLed(0.0, 12.0, 0.05, 200)))
+        board.emulator.feed(encode(ModeChangeRun()))
+    with running_client(server_settings(board)) as client:
+        assert client.get("/api/state").json()["mode"] == "config"
+        response = client.post("/api/mode", json={"mode": "run"})
+        state = client.get("/api/state").json()
+    assert response.status_code == 409 and response.json()["result"] == "Error_Hal"
+    assert "cannot enter Run again until the board is reset" in response.json()["detail"]
+    assert state["needs_reset"] == response.json()["detail"]
