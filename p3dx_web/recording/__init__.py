@@ -1,0 +1,1 @@
+"""Recording to MCAP (the `record` extra: `mcap`, `foxglove-sdk`): channels, writer, recorder."""

@@ -1,0 +1,189 @@
+"""What a recording holds: one MCAP channel per topic, and how each event becomes messages.
+
+Foxglove's own schemas (`foxglove.PoseInFrame`, `foxglove.FrameTransform`, `foxglove.Log`) are
+protobuf, built by `foxglove-sdk`, so Foxglove's 3D, Plot and Log panels need no set-up. The
+p3dx channels are JSON with a JSON Schema (`jsonschema`) under the names in `JSON_SCHEMAS`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from foxglove import messages as fox
+
+from ..events import (
+    CommandSent,
+    ConfigAccepted,
+    EstopChanged,
+    LinkNotice,
+    LinkStatus,
+    ModeChanged,
+    Odometry,
+    WireFrame,
+)
+
+WIRE, ODOMETRY, POSE, TF, COMMAND, LOG = "/wire", "/odometry", "/pose", "/tf", "/command", "/log"
+COUNTERS, CONFIG, TRUTH = "/link/counters", "/config", "/truth"
+LOG_NAME = "p3dx-web"
+
+_NUMBER = {"type": "number"}
+JSON_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
+    WIRE: ("p3dx.WireFrame", {
+        "type": "object",
+        "description": "One 41-byte frame as sent (tx) or received (rx); ok is false for a "
+                       "damaged one (bad CRC, unknown type). data is the frame in hex.",
+        "properties": {"direction": {"type": "string", "enum": ["tx", "rx"]},
+                       "ok": {"type": "boolean"},
+                       "data": {"type": "string", "contentEncoding": "base16"}},
+        "required": ["direction", "ok", "data"]}),
+    ODOMETRY: ("p3dx.Odometry", {
+        "type": "object",
+        "description": "The API's odometry message exactly as /ws/odometry sends it.",
+        "properties": {"stamp": _NUMBER, "seq": {"type": "integer"},
+                       "pose": {"type": "object"}, "twist": {"type": "object"}},
+        "additionalProperties": True}),
+    COMMAND: ("p3dx.Command", {
+        "type": "object",
+        "description": "A Run_SetVelocity that went out: m/s, rad/s, and whose command it was.",
+        "properties": {"linear": _NUMBER, "angular": _NUMBER,
+                       "source": {"type": ["string", "null"]}},
+        "required": ["linear", "angular", "source"]}),
+    COUNTERS: ("p3dx.LinkCounters", {
+        "type": "object",
+        "description": "The link's counters since start-up, once a second.",
+        "additionalProperties": {"type": ["number", "boolean", "null"]}}),
+    CONFIG: ("p3dx.Config", {
+        "type": "object",
+        "description": "A configuration the firmware accepted (robot, pid or led), SI units.",
+        "properties": {"kind": {"type": "string", "enum": ["robot", "pid", "led"]},
+                       "values": {"type": "object"}},
+        "required": ["kind", "values"]}),
+    TRUTH: ("p3dx.GroundTruth", {
+        "type": "object",
+        "description": "Demo only: the emulated robot's true pose (m, rad), a few times a second.",
+        "properties": {"x": _NUMBER, "y": _NUMBER, "theta": _NUMBER},
+        "required": ["x", "y", "theta"]}),
+}
+FOXGLOVE_TOPICS: dict[str, Any] = {POSE: fox.PoseInFrame, TF: fox.FrameTransform, LOG: fox.Log}
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    """One MCAP channel: topic, message encoding, schema name, schema encoding and text."""
+
+    topic: str
+    message_encoding: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+
+
+def channel_specs() -> list[ChannelSpec]:
+    """Every channel a recording declares, JSON ones first."""
+    specs = [ChannelSpec(topic, "json", name, "jsonschema", json.dumps(schema).encode())
+             for topic, (name, schema) in JSON_SCHEMAS.items()]
+    for topic, kind in FOXGLOVE_TOPICS.items():
+        schema = kind.get_schema()
+        specs.append(ChannelSpec(topic, "protobuf", schema.name, schema.encoding, schema.data))
+    return specs
+
+
+Record = tuple[str, float, bytes]
+"""(topic, wall-clock stamp in s, encoded message)."""
+
+
+def _json(value: Any) -> bytes:
+    return json.dumps(value, separators=(",", ":")).encode()
+
+
+def _stamp(stamp: float) -> fox.Timestamp:
+    return fox.Timestamp.from_epoch_secs(stamp)
+
+
+def pose_records(stamp: float, pose: dict[str, Any]) -> Iterator[Record]:
+    """odom→base_link as foxglove.PoseInFrame and foxglove.FrameTransform."""
+    q = pose.get("orientation") or {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+    position = fox.Vector3(x=float(pose["x"]), y=float(pose["y"]), z=0.0)
+    rotation = fox.Quaternion(x=q["x"], y=q["y"], z=q["z"], w=q["w"])
+    ts = _stamp(stamp)
+    yield POSE, stamp, fox.PoseInFrame(
+        timestamp=ts, frame_id="odom",
+        pose=fox.Pose(position=position, orientation=rotation)).encode()
+    yield TF, stamp, fox.FrameTransform(
+        timestamp=ts, parent_frame_id="odom", child_frame_id="base_link",
+        translation=position, rotation=rotation).encode()
+
+
+def log_record(stamp: float, level: Any, text: str) -> Record:
+    """A foxglove.Log line on /log."""
+    return LOG, stamp, fox.Log(timestamp=_stamp(stamp), level=level, message=text,
+                               name=LOG_NAME).encode()
+
+
+def _wire(e: WireFrame) -> Iterator[Record]:
+    yield WIRE, e.stamp, _json({"direction": e.direction, "ok": e.ok, "data": e.data.hex()})
+
+
+def _odometry(e: Odometry) -> Iterator[Record]:
+    yield ODOMETRY, e.stamp, e.encoded.encode()
+    pose = e.message.get("pose")
+    if isinstance(pose, dict) and "x" in pose:
+        yield from pose_records(e.stamp, pose)
+
+
+def _command(e: CommandSent) -> Iterator[Record]:
+    yield COMMAND, e.stamp, _json({"linear": e.linear, "angular": e.angular, "source": e.source})
+
+
+def _config(e: ConfigAccepted) -> Iterator[Record]:
+    yield CONFIG, e.stamp, _json({"kind": e.kind, "values": e.values})
+
+
+def _mode(e: ModeChanged) -> Iterator[Record]:
+    yield log_record(e.stamp, fox.LogLevel.Info, f"mode {e.previous} -> {e.mode}")
+
+
+def _estop(e: EstopChanged) -> Iterator[Record]:
+    if e.latched:
+        yield log_record(e.stamp, fox.LogLevel.Warning, f"e-stop latched by {e.source}")
+    else:
+        yield log_record(e.stamp, fox.LogLevel.Info, "e-stop released")
+
+
+def _notice(e: LinkNotice) -> Iterator[Record]:
+    fields = " ".join(f"{k}={v}" for k, v in e.event.items() if k != "stamp")
+    yield log_record(e.stamp, fox.LogLevel.Error, f"unsolicited frame: {fields}")
+
+
+def _link(e: LinkStatus) -> Iterator[Record]:
+    if e.connected:
+        yield log_record(e.stamp, fox.LogLevel.Info, f"link up on {e.url}")
+    else:
+        why = f": {e.reason}" if e.reason else ""
+        yield log_record(e.stamp, fox.LogLevel.Warning, f"link down on {e.url}{why}")
+
+
+CONVERTERS: dict[type, Callable[[Any], Iterator[Record]]] = {
+    WireFrame: _wire, Odometry: _odometry, CommandSent: _command, ConfigAccepted: _config,
+    ModeChanged: _mode, EstopChanged: _estop, LinkNotice: _notice, LinkStatus: _link,
+}
+RECORDED_EVENTS: tuple[type, ...] = tuple(CONVERTERS)
+
+
+def records_of(event: object) -> Iterator[Record]:
+    """The messages one bus event becomes (none for an event kind not recorded)."""
+    convert = CONVERTERS.get(type(event))
+    return convert(event) if convert is not None else iter(())
+
+
+def counters_record(stamp: float, counters: dict[str, Any]) -> Record:
+    """The link counters message."""
+    return COUNTERS, stamp, _json(counters)
+
+
+def truth_record(stamp: float, x: float, y: float, theta: float) -> Record:
+    """The demo's ground truth message."""
+    return TRUTH, stamp, _json({"x": x, "y": y, "theta": theta})
