@@ -21,7 +21,7 @@ from .deps import EXCEPTION_HANDLERS
 from .link import RobotLink
 from .profile import DEMO_PROFILE_PATH, load_requests
 from .robot import RobotController
-from .routers import config, control, state
+from .routers import config, control, recording, state
 from .settings import Settings
 from .ws import TeleopHub
 from .ws import router as ws_router
@@ -73,6 +73,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(state.router)
     app.include_router(config.router)
     app.include_router(control.router)
+    app.include_router(recording.router)
     app.include_router(ws_router)
     page = static_dir()
     if page is not None:
@@ -104,10 +105,26 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)
+    await _start_recording(app, settings, controller, stack)
     # Started last, so it stops first: zero the robot and close the port, then stop viser,
     # then the emulator.
     link.start()
     stack.callback(link.close)
+
+
+async def _start_recording(app: FastAPI, settings: Settings, controller: RobotController,
+                           stack: contextlib.AsyncExitStack) -> None:
+    """Recording to MCAP (issue 16), when the record extra is installed; it stops after the
+    link, so the shutdown's zero is in the file."""
+    app.state.recording = None
+    try:
+        from .recording.service import install
+    except ImportError:
+        if settings.record:
+            raise RuntimeError("recording needs the record extra: "
+                               "pip install 'p3dx-web[record]'") from None
+        return
+    app.state.recording = await install(app, settings, controller, stack)
 
 
 def _quiet_viser(host: str, port: int) -> Any:

@@ -41,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--token", help="required on changing requests (P3DX_TOKEN)")
     parser.add_argument("--private", action="store_true", help="reads need the token too")
     parser.add_argument("--allow-origin", action="append", help="another trusted page origin")
+    parser.add_argument("--record", metavar="DIR", dest="record_dir",
+                        help="record every frame to MCAP files in DIR from start-up")
     return parser
 
 
@@ -49,6 +51,8 @@ def settings_from_args(argv: list[str] | None) -> Settings:
     values: dict[str, Any] = vars(build_parser().parse_args(argv))
     if "crc" in values:
         values["crc"] = values["crc"] == "on"
+    if "record_dir" in values:
+        values["record"] = True
     settings = Settings(**values)
     if settings.token is None and not is_loopback_host(settings.host):
         settings = settings.model_copy(update={"token": generate_token()})

@@ -13,6 +13,11 @@ HARDWARE_MAX_LINEAR = 1.2
 HARDWARE_MAX_ANGULAR = 5.2
 """rad/s: about 300 °/s, the Pioneer-3DX's fastest turn."""
 
+DEFAULT_RECORD_MAX_BYTES = 128 << 20
+"""bytes: a recording rotates to a new file past this size (or past record_max_seconds)."""
+DEFAULT_RECORD_QUOTA_BYTES = 2 << 30
+"""bytes: the recordings directory's total; the oldest files are deleted beyond it."""
+
 
 class Settings(BaseSettings):
     """Everything the server needs to start; every field is also `P3DX_<NAME>` in the env."""
@@ -37,6 +42,12 @@ class Settings(BaseSettings):
     token: str | None = None
     private: bool = False
     allow_origin: list[str] = Field(default_factory=list)
+    record: bool = False
+    """Record from start-up (the CLI's `--record DIR` sets this and record_dir)."""
+    record_dir: Path = Path("recordings")
+    record_max_bytes: int = Field(DEFAULT_RECORD_MAX_BYTES, ge=1 << 20)
+    record_max_seconds: float = Field(3600.0, gt=0.0, allow_inf_nan=False)
+    record_quota_bytes: int = Field(DEFAULT_RECORD_QUOTA_BYTES, ge=1 << 20)
 
     @model_validator(mode="after")
     def _within_hardware(self) -> Self:
@@ -50,5 +61,10 @@ class Settings(BaseSettings):
             raise ValueError(
                 f"max_angular {self.max_angular} rad/s is above the Pioneer-3DX's "
                 f"{HARDWARE_MAX_ANGULAR} rad/s"
+            )
+        if self.record_quota_bytes < self.record_max_bytes:
+            raise ValueError(
+                f"record_quota_bytes {self.record_quota_bytes} is below record_max_bytes "
+                f"{self.record_max_bytes}: one file would not fit"
             )
         return self

@@ -1,0 +1,166 @@
+"""`RecordingService`: start and stop recordings on the app's event bus; what the API shows.
+
+While a recording runs its `Recorder` is a listener of `controller.bus`; when none runs,
+nothing is registered, so the link builds no wire-frame events for it. A recorder that fails
+(disk full) is removed from the bus on the loop thread and its reason kept for the API.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .. import __version__
+from ..schemas import LedConfig, PidConfig, RobotConfig
+from . import files
+from .channels import CONFIG, Record, _json
+from .recorder import Recorder, Truth
+from .writer import RotatingWriter, metadata_of
+
+if TYPE_CHECKING:
+    from ..robot import RobotController
+    from ..settings import Settings
+
+STOP_WAIT = 5.0
+"""s the shutdown waits for the last file to be finished."""
+
+
+def config_values(controller: RobotController) -> dict[str, dict[str, Any]]:
+    """The accepted configuration as the API shows it, by kind."""
+    config = controller.config
+    return {"robot": RobotConfig.of(config.robot).model_dump(),
+            "pid": PidConfig.of(config.pid).model_dump(),
+            "led": LedConfig.of(config.led).model_dump()}
+
+
+class RecordingService:
+    """One recording at a time into `settings.record_dir`; `status()` for the API."""
+
+    def __init__(self, settings: Settings, controller: RobotController,
+                 loop: asyncio.AbstractEventLoop, *, truth: Truth | None = None,
+                 on_change: Callable[[], None] | None = None) -> None:
+        self.settings = settings
+        self.directory = Path(settings.record_dir)
+        self.controller = controller
+        self._loop = loop
+        self._truth = truth
+        self._on_change = on_change
+        self.recorder: Recorder | None = None
+        self._finishing: list[Recorder] = []
+        self.last_file: str | None = None
+        self.error: str | None = None
+
+    @property
+    def active(self) -> bool:
+        """A recording is running."""
+        return self.recorder is not None
+
+    def start(self) -> None:
+        """Start recording into a new file (nothing happens if one is running)."""
+        if self.recorder is not None:
+            return
+        controller, settings = self.controller, self.settings
+        metadata = metadata_of(__version__, settings.model_dump(mode="json"),
+                               controller.link.url, config_values(controller)["robot"])
+        writer = RotatingWriter(self.directory, metadata=metadata,
+                                max_bytes=settings.record_max_bytes,
+                                max_seconds=settings.record_max_seconds,
+                                quota=settings.record_quota_bytes, preamble=self._preamble)
+        recorder = Recorder(writer, counters=lambda: asdict(controller.link.stats),
+                            truth=self._truth, on_stopped=self._stopped_from_thread)
+        self.error = None
+        recorder.start()
+        controller.bus.add_listener(recorder)
+        self.recorder = recorder
+        self._changed()
+
+    def stop(self) -> None:
+        """Stop the running recording; its thread finishes the file in the background."""
+        recorder, self.recorder = self.recorder, None
+        if recorder is None:
+            return
+        self._finishing.append(recorder)
+        self.controller.bus.remove_listener(recorder)  # calls recorder.stop()
+        self.last_file = recorder.writer.path.name if recorder.writer.path else None
+        self._changed()
+
+    async def close(self) -> None:
+        """Stop and wait (off the loop) for every file to be finished."""
+        self.stop()
+        for recorder in self._finishing:
+            await asyncio.to_thread(recorder.join, STOP_WAIT)
+        self._finishing.clear()
+
+    def _preamble(self, stamp: float) -> list[Record]:
+        return [(CONFIG, stamp, _json({"kind": kind, "values": values}))
+                for kind, values in config_values(self.controller).items()]
+
+    def _stopped_from_thread(self, reason: str | None) -> None:
+        if reason is not None:
+            self._loop.call_soon_threadsafe(self._failed, reason)
+
+    def _failed(self, reason: str) -> None:
+        recorder = self.recorder
+        if recorder is None or recorder.error != reason:
+            return
+        self.error = reason
+        self.stop()
+
+    def _changed(self) -> None:
+        if self._on_change is not None:
+            self._on_change()
+
+    def status(self) -> dict[str, Any]:
+        """What `GET /api/recording` answers."""
+        recorder = self.recorder
+        writer = recorder.writer if recorder is not None else None
+        return {
+            "active": recorder is not None,
+            "file": writer.path.name if writer is not None and writer.path else self.last_file,
+            "started": recorder.started if recorder is not None else None,
+            "elapsed": time.time() - recorder.started if recorder is not None else None,
+            "messages": writer.messages if writer is not None else None,
+            "dropped": recorder.dropped if recorder is not None else None,
+            "error": self.error,
+            "directory": str(self.directory),
+        }
+
+    def listing(self) -> list[dict[str, Any]]:
+        """Every recording, oldest first: name, size, start, duration, complete."""
+        recorder = self.recorder
+        current = recorder.writer.path if recorder is not None else None
+        out = []
+        for path in files.recordings(self.directory):
+            try:
+                if recorder is not None and path == current:  # growing: not scanned
+                    start = files.start_of(path.name) or recorder.started
+                    out.append({"name": path.name, "size": path.stat().st_size, "start": start,
+                                "duration": max(0.0, time.time() - start), "complete": False,
+                                "recording": True})
+                else:
+                    out.append({**asdict(files.describe(path)), "recording": False})
+            except FileNotFoundError:  # deleted by the quota meanwhile
+                continue
+        return out
+
+
+async def install(app: Any, settings: Settings, controller: RobotController,
+                  stack: contextlib.AsyncExitStack) -> RecordingService:
+    """The app's recording service (started now with `record`); its files end at shutdown."""
+    handle = app.state.emulator
+    truth: Truth | None = None
+    if handle is not None:
+        def truth() -> tuple[float, float, float]:
+            with handle.lock:
+                pose = handle.emulator.ground_truth
+            return pose.x, pose.y, pose.theta
+    service = RecordingService(settings, controller, asyncio.get_running_loop(), truth=truth)
+    stack.push_async_callback(service.close)
+    if settings.record:
+        service.start()
+    return service

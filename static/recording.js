@@ -1,0 +1,87 @@
+// Recording card: a record button with a running indicator, and the recordings to download.
+// Self-contained: it only needs api.js and the #recording card in index.html.
+
+import { accessToken, callApi, describeResult } from "./api.js";
+
+const POLL_MS = 1000;
+const card = document.querySelector('[data-testid="recording"]');
+
+function formatBytes(n) {
+  if (n >= 2 ** 20) return `${(n / 2 ** 20).toFixed(1)} MiB`;
+  if (n >= 1024) return `${(n / 1024).toFixed(0)} KiB`;
+  return `${n} B`;
+}
+
+function formatDuration(s) {
+  const whole = Math.max(0, Math.round(s));
+  const m = Math.floor(whole / 60);
+  return `${m}:${String(whole % 60).padStart(2, "0")}`;
+}
+
+function downloadUrl(name) {
+  const url = new URL(`/api/recordings/${encodeURIComponent(name)}`, window.location.href);
+  const token = accessToken();
+  if (token) url.searchParams.set("token", token);
+  return url.toString();
+}
+
+function showStatus(status) {
+  const button = card.querySelector('[data-testid="record-button"]');
+  const indicator = card.querySelector('[data-testid="record-indicator"]');
+  const text = card.querySelector('[data-testid="record-status"]');
+  button.dataset.active = status.active ? "true" : "false";
+  button.textContent = status.active ? "Stop recording" : "Record";
+  button.setAttribute("aria-pressed", status.active ? "true" : "false");
+  indicator.hidden = !status.active;
+  if (status.active) {
+    text.textContent = `${status.file} · ${formatDuration(status.elapsed)}`;
+  } else if (status.error) {
+    text.textContent = status.error;
+  } else {
+    text.textContent = status.file ? `last: ${status.file}` : "not recording";
+  }
+  text.classList.toggle("error", Boolean(status.error) && !status.active);
+}
+
+function showList(items) {
+  const list = card.querySelector('[data-testid="recordings-list"]');
+  list.replaceChildren(...items.slice(-5).reverse().map((item) => {
+    const li = document.createElement("li");
+    const link = document.createElement("a");
+    link.href = downloadUrl(item.name);
+    link.download = item.name;
+    link.textContent = item.name;
+    li.append(link, ` ${formatBytes(item.size)} · ${formatDuration(item.duration)}`);
+    return li;
+  }));
+}
+
+async function refresh() {
+  const status = await callApi("GET", "/api/recording");
+  if (status.status === 503) {  // the record extra is not installed: no card
+    card.hidden = true;
+    return false;
+  }
+  if (status.ok) showStatus(status.body);
+  const list = await callApi("GET", "/api/recordings");
+  if (list.ok) showList(list.body);
+  return true;
+}
+
+async function toggle(event) {
+  const button = event.currentTarget;
+  const active = button.dataset.active !== "true";
+  button.disabled = true;
+  const result = await callApi("POST", "/api/recording", { active });
+  button.disabled = false;
+  if (result.ok) showStatus(result.body);
+  else card.querySelector('[data-testid="record-status"]').textContent = describeResult(result);
+  refresh();
+}
+
+if (card) {
+  card.querySelector('[data-testid="record-button"]').addEventListener("click", toggle);
+  refresh().then((shown) => {
+    if (shown) setInterval(refresh, POLL_MS);
+  });
+}
