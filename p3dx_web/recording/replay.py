@@ -1,0 +1,205 @@
+"""Replay: the exchanges of a recording re-derived from its raw frames, played back in time.
+
+`exchanges(path)` walks `/wire` in file order: each tx frame is decoded as the request in
+flight, each rx chunk is fed to the current `FrameReader`, and an answer that is not an
+unsolicited frame (fault pin, UART error) pairs with the request before it. The `Player`
+hands each pair to the controller's `on_exchange` at the recorded pace, so odometry, the
+command and the accepted configuration come out of today's decoder and reckoner.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+
+from protocol import (
+    FRAME_SIZE,
+    FrameReader,
+    MessageType,
+    ProtocolError,
+    Request,
+    Response,
+    Result,
+    decode,
+)
+
+from .channels import ODOMETRY, WIRE
+
+
+class ReplayError(Exception):
+    """The file cannot be replayed (not MCAP, empty, truncated, no wire frames)."""
+
+
+@dataclass(frozen=True, slots=True)
+class ReplayedExchange:
+    """One request and its answer, stamped with the answer's recorded wall-clock time."""
+
+    stamp: float
+    request: Request
+    answer: Response
+
+
+def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], list[tuple[float, str, bytes]]]:
+    """(recorded odometry, wire records) of a complete file; ReplayError otherwise."""
+    try:
+        with path.open("rb") as stream:
+            reader = make_reader(stream)
+            summary = reader.get_summary()
+            if summary is None:
+                raise ReplayError("it has no summary (truncated?); recover it with "
+                                  "`python -m p3dx_web.recording.recover FILE NEW`")
+            odometry, wire = [], []
+            for _schema, channel, message in reader.iter_messages(
+                    topics=[WIRE, ODOMETRY], log_time_order=False):
+                stamp = message.log_time / 1e9
+                if channel.topic == WIRE:
+                    frame = json.loads(message.data)
+                    wire.append((stamp, frame["direction"], bytes.fromhex(frame["data"])))
+                else:
+                    odometry.append((stamp, json.loads(message.data)))
+    except OSError as exc:
+        raise ReplayError(exc.strerror or str(exc)) from exc
+    except (McapError, ValueError, KeyError, EOFError, AssertionError) as exc:
+        raise ReplayError(f"not a readable MCAP recording ({exc.__class__.__name__}: {exc})"
+                          ) from exc
+    if not wire:
+        raise ReplayError("it holds no wire frames (/wire)")
+    return odometry, wire
+
+
+def derive(wire: list[tuple[float, str, bytes]]) -> list[ReplayedExchange]:
+    """Pair requests and answers from raw tx frames and rx chunks, in order."""
+    reader = FrameReader()
+    pending: Request | None = None
+    out: list[ReplayedExchange] = []
+    for stamp, direction, data in wire:
+        if direction == "tx":
+            pending = None
+            if len(data) == FRAME_SIZE:
+                try:
+                    message = decode(data, verify_crc=False)  # what we sent, CRC on or off
+                except ProtocolError:
+                    continue
+                if not isinstance(message, Response):
+                    pending = message  # type: ignore[assignment]
+            continue
+        for message in reader.feed(data):
+            assert isinstance(message, Response)
+            if message.type is MessageType.None_ or \
+                    message.result == Result.Error_FaultPinTriggered:
+                continue  # unsolicited: not an answer
+            if pending is not None:
+                out.append(ReplayedExchange(stamp, pending, message))
+                pending = None
+    return out
+
+
+class Observer(Protocol):
+    """What the player feeds: the controller's link-observer entry point."""
+
+    def on_exchange(self, request: Request, answer: Response | None, stamp: float) -> None:
+        """One exchange, as if the link had just made it."""
+
+
+class Player:
+    """Plays exchanges to an observer on its own thread: play, pause, seek, speed."""
+
+    def __init__(self, path: Path, observer: Observer, *, speed: float = 1.0) -> None:
+        self.path = path
+        self.recorded, wire = _read(path)
+        self.items = derive(wire)
+        if not self.items:
+            raise ReplayError("no request in it drew an answer")
+        self._observer = observer
+        self._times = [item.stamp for item in self.items]
+        self._recorded_times = [stamp for stamp, _ in self.recorded]
+        self.start = min(wire[0][0], self._times[0])
+        self.duration = max(wire[-1][0], self._times[-1]) - self.start
+        self.speed = speed
+        self.playing = True
+        self._index = 0
+        self._anchor = (time.monotonic(), self.start)
+        self._cond = threading.Condition()
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name="p3dx-replay", daemon=True)
+
+    def begin(self) -> None:
+        """Start the playback thread (playing from the start)."""
+        self._thread.start()
+
+    def close(self) -> None:
+        """Stop the thread and wait for it."""
+        with self._cond:
+            self._stopping = True
+            self._cond.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(5.0)
+
+    @property
+    def position(self) -> float:
+        """s from the recording's start to the playhead."""
+        with self._cond:
+            return self._position()
+
+    def _position(self) -> float:
+        wall, recorded = self._anchor
+        if self.playing:
+            recorded += (time.monotonic() - wall) * self.speed
+        return min(max(recorded - self.start, 0.0), self.duration)
+
+    def control(self, *, playing: bool | None = None, speed: float | None = None,
+                position: float | None = None) -> None:
+        """Change any of play/pause, speed (×) and the playhead (s from start)."""
+        with self._cond:
+            here = self.start + self._position()
+            if position is not None:
+                here = self.start + min(max(position, 0.0), self.duration)
+                self._index = bisect.bisect_left(self._times, here)
+                if self._index > 0:  # show where the robot was at once
+                    self._emit(self.items[self._index - 1])
+            if speed is not None:
+                self.speed = speed
+            if playing is not None:
+                self.playing = playing
+            self._anchor = (time.monotonic(), here)
+            self._cond.notify_all()
+
+    def status(self) -> dict[str, Any]:
+        """What `GET /api/replay` answers; `recorded` is the recorded odometry at the playhead."""
+        with self._cond:
+            position = self._position()
+            i = bisect.bisect_right(self._recorded_times, self.start + position)
+            return {"file": self.path.name, "playing": self.playing, "speed": self.speed,
+                    "position": position, "duration": self.duration,
+                    "exchanges": len(self.items), "played": self._index,
+                    "recorded": self.recorded[i - 1][1] if i > 0 else None}
+
+    def _emit(self, item: ReplayedExchange) -> None:
+        self._observer.on_exchange(item.request, item.answer, item.stamp)
+
+    def _run(self) -> None:
+        with self._cond:
+            while not self._stopping:
+                if not self.playing or self._index >= len(self.items):
+                    if self._index >= len(self.items) and self.playing:
+                        self._anchor, self.playing = (time.monotonic(),
+                                                      self.start + self.duration), False
+                    self._cond.wait(0.2)
+                    continue
+                item = self.items[self._index]
+                wall, recorded = self._anchor
+                due = wall + (item.stamp - recorded) / self.speed
+                delay = due - time.monotonic()
+                if delay > 0:
+                    self._cond.wait(min(delay, 0.2))
+                    continue
+                self._index += 1
+                self._emit(item)
