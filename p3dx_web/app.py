@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import importlib.util
 import io
 import logging
 import sys
@@ -108,6 +109,7 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     if settings.viser:
         await _start_viser(app, settings, controller, stack)
     await _start_recording(app, settings, controller, stack)
+    await _start_foxglove(app, settings, controller, stack)
     # Started last, so it stops first: zero the robot and close the port, then stop viser,
     # then the emulator.
     link.start()
@@ -127,6 +129,22 @@ async def _start_recording(app: FastAPI, settings: Settings, controller: RobotCo
                                "pip install 'p3dx-web[record]'") from None
         return
     app.state.recording = await install(app, settings, controller, stack)
+
+
+async def _start_foxglove(app: FastAPI, settings: Settings, controller: RobotController,
+                          stack: contextlib.AsyncExitStack) -> None:
+    """Foxglove live on its own port, behind the access layer (needs foxglove-sdk)."""
+    app.state.foxglove = None
+    app.state.foxglove_url = None
+    if not settings.foxglove:
+        return
+    if importlib.util.find_spec("foxglove") is None:
+        log.warning("Foxglove live needs the record extra (pip install 'p3dx-web[record]'); "
+                    "not serving it")
+        return
+    from .foxglove.endpoint import start_foxglove
+
+    await start_foxglove(app, settings, controller, stack)
 
 
 def _quiet_viser(host: str, port: int) -> Any:

@@ -41,6 +41,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--token", help="required on changing requests (P3DX_TOKEN)")
     parser.add_argument("--private", action="store_true", help="reads need the token too")
     parser.add_argument("--allow-origin", action="append", help="another trusted page origin")
+    parser.add_argument("--foxglove-port", type=int,
+                        help="Foxglove live WebSocket port (default 8765; 0 picks a free one)")
+    parser.add_argument("--no-foxglove", dest="foxglove", action="store_false",
+                        help="do not serve Foxglove live")
+    parser.add_argument("--foxglove-control", action="store_true",
+                        help="let Foxglove's Teleop panel drive and its services change modes "
+                             "(same origin and token rules as the API)")
     parser.add_argument("--record", metavar="DIR", dest="record_dir",
                         help="record every frame to MCAP files in DIR from start-up")
     return parser

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 TELEOP = "teleop"
 REST = "rest"
+FOXGLOVE = "foxglove"
 
 
 @dataclass(frozen=True, slots=True)

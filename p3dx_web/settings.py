@@ -42,6 +42,11 @@ class Settings(BaseSettings):
     token: str | None = None
     private: bool = False
     allow_origin: list[str] = Field(default_factory=list)
+    foxglove: bool = True
+    """Serve Foxglove live on foxglove_port (needs the record extra: foxglove-sdk)."""
+    foxglove_port: int = Field(8765, ge=0, le=65535)
+    foxglove_control: bool = False
+    """Let allowed Foxglove connections drive, call services and set parameters."""
     record: bool = False
     """Record from start-up (the CLI's `--record DIR` sets this and record_dir)."""
     record_dir: Path = Path("recordings")

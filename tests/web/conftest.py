@@ -47,8 +47,9 @@ def board() -> Iterator[EmulatorHandle]:
 
 
 def server_settings(board: EmulatorHandle, **overrides: Any) -> Settings:
-    """Settings for a server on board's pty, with the demo profile and no viser."""
-    values: dict[str, Any] = {"serial": board.url, "viser": False, "profile": DEMO_PROFILE_PATH}
+    """Settings for a server on board's pty, with the demo profile, no viser, no Foxglove."""
+    values: dict[str, Any] = {"serial": board.url, "viser": False, "foxglove": False,
+                              "profile": DEMO_PROFILE_PATH}
     values.update(overrides)
     return Settings(**values)
 

@@ -1,0 +1,192 @@
+"""`FoxgloveHub`: the Foxglove live output — a bus listener feeding every connected session.
+
+Channels are the recording's (`recording.channels`): the same topics, schema names and
+encodings, so a live view and a recorded file look the same in Foxglove. Status lines tell
+the operator what stops the robot (link down, e-stop latched, not configured to move).
+Raw wire frames are only taken from the bus while some session subscribes to them.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+from .. import events
+from ..recording.channels import (
+    RECORDED_EVENTS,
+    WIRE,
+    ChannelSpec,
+    channel_specs,
+    counters_record,
+    records_of,
+    truth_record,
+)
+from . import wsproto
+
+if TYPE_CHECKING:
+    from ..robot import RobotController
+    from .session import FoxgloveSession
+
+COUNTERS_PERIOD = 1.0
+TRUTH_PERIOD = 0.25
+
+
+@dataclass(frozen=True)
+class LiveChannel:
+    """A channel as advertised to clients."""
+
+    id: int
+    spec: ChannelSpec
+
+    def advertisement(self) -> dict[str, Any]:
+        """The channel's entry in an advertise message."""
+        spec = self.spec
+        return {"id": self.id, "topic": spec.topic, "encoding": spec.message_encoding,
+                "schemaName": spec.schema_name, "schemaEncoding": spec.schema_encoding,
+                "schema": wsproto.schema_text(spec.schema_encoding, spec.schema_data)}
+
+
+class _WireTap:
+    """Takes raw wire frames from the bus only while a session subscribes to /wire."""
+
+    accepts: tuple[type[events.Event], ...] = (events.WireFrame,)
+
+    def __init__(self, hub: FoxgloveHub) -> None:
+        self.hub = hub
+
+    def on_event(self, event: events.Event) -> None:
+        """Forward to the hub."""
+        self.hub.deliver(event)
+
+    def stop(self) -> None:
+        """Nothing held."""
+
+
+class FoxgloveHub:
+    """Bus listener: turns events into channel messages for every subscribed session."""
+
+    accepts: tuple[type[events.Event], ...] = (
+        *(kind for kind in RECORDED_EVENTS if kind is not events.WireFrame),
+        events.StateChanged,
+    )
+
+    def __init__(self, controller: RobotController, *, emulator: Any | None = None) -> None:
+        self.controller = controller
+        self._emulator = emulator
+        self.channels = [LiveChannel(i + 1, spec) for i, spec in enumerate(channel_specs())]
+        self.by_topic = {channel.spec.topic: channel for channel in self.channels}
+        self.sessions: set[FoxgloveSession] = set()
+        self.statuses: dict[str, tuple[int, str]] = {}
+        self._tap: _WireTap | None = None
+        self._task: asyncio.Task[None] | None = None
+
+    def start(self) -> None:
+        """Start the 1 Hz link-counters (and demo truth) publisher on the running loop."""
+        self._task = asyncio.get_running_loop().create_task(self._periodic())
+
+    # ---- sessions ----
+
+    def join(self, session: FoxgloveSession) -> None:
+        """A new session: it is told the current status lines."""
+        self.sessions.add(session)
+        self._update_statuses(force_to=session)
+
+    def leave(self, session: FoxgloveSession) -> None:
+        """A session ended."""
+        self.sessions.discard(session)
+        self.subscriptions_changed()
+
+    def subscriptions_changed(self) -> None:
+        """Take raw wire frames from the bus only while somebody subscribes to them."""
+        wire = self.by_topic[WIRE].id
+        wanted = any(wire in session.subscriptions for session in self.sessions)
+        bus = self.controller.bus
+        if wanted and self._tap is None:
+            self._tap = _WireTap(self)
+            bus.add_listener(self._tap)
+        elif not wanted and self._tap is not None:
+            tap, self._tap = self._tap, None
+            bus.remove_listener(tap)
+
+    # ---- the listener ----
+
+    def on_event(self, event: events.Event) -> None:
+        """State → status lines; anything recorded → channel messages."""
+        if isinstance(event, events.StateChanged):
+            self._update_statuses()
+            return
+        self.deliver(event)
+
+    def deliver(self, event: events.Event) -> None:
+        """Send the messages event becomes to every session subscribed to their channels."""
+        if not any(session.subscriptions for session in self.sessions):
+            return
+        for topic, stamp, payload in records_of(event):
+            self.publish(topic, stamp, payload)
+
+    def publish(self, topic: str, stamp: float, payload: bytes) -> None:
+        """One message on topic to every subscribed session."""
+        channel = self.by_topic[topic].id
+        log_time = int(stamp * 1e9)
+        for session in self.sessions:
+            session.send_data(channel, log_time, payload)
+
+    def stop(self) -> None:
+        """Stop the periodic publisher and the wire tap; close every session."""
+        if self._task is not None:
+            self._task.cancel()
+        if self._tap is not None:
+            tap, self._tap = self._tap, None
+            with contextlib.suppress(Exception):
+                self.controller.bus.remove_listener(tap)
+        for session in list(self.sessions):
+            session.close()
+
+    # ---- status lines ----
+
+    def current_statuses(self) -> dict[str, tuple[int, str]]:
+        """What an operator must know now, by status id."""
+        controller = self.controller
+        found: dict[str, tuple[int, str]] = {}
+        if not controller.link.connected:
+            found["link"] = (wsproto.ERROR, f"robot link {controller.link.url} is down")
+        estop = controller.emergency_state()
+        if estop["active"]:
+            found["estop"] = (wsproto.WARNING,
+                              f"emergency stop active (source: {estop['source']}); "
+                              "release it to drive")
+        health = getattr(controller, "health", None)
+        warning = getattr(health, "warning", None)
+        if warning:
+            found["configured"] = (wsproto.WARNING, str(warning))
+        return found
+
+    def _update_statuses(self, force_to: FoxgloveSession | None = None) -> None:
+        now = self.current_statuses()
+        gone = [key for key in self.statuses if key not in now]
+        changed = {key: value for key, value in now.items() if self.statuses.get(key) != value}
+        self.statuses = now
+        for session in ([force_to] if force_to is not None else list(self.sessions)):
+            todo = now if session is force_to else changed
+            for key, (level, message) in todo.items():
+                session.send_text(wsproto.status(level, message, key))
+            if gone and session is not force_to:
+                session.send_text(wsproto.remove_status(gone))
+
+    async def _periodic(self) -> None:
+        last_counters = 0.0
+        while True:
+            await asyncio.sleep(TRUTH_PERIOD if self._emulator is not None else COUNTERS_PERIOD)
+            if not any(session.subscriptions for session in self.sessions):
+                continue
+            now = time.time()
+            if now - last_counters >= COUNTERS_PERIOD:
+                last_counters = now
+                self.publish(*counters_record(now, asdict(self.controller.link.stats)))
+            if self._emulator is not None:
+                with self._emulator.lock:
+                    truth = self._emulator.emulator.ground_truth
+                self.publish(*truth_record(now, truth.x, truth.y, truth.theta))
