@@ -25,12 +25,15 @@ from ..recording.channels import (
     truth_record,
 )
 from . import wsproto
+from .robot_model import ROBOT, robot_model, robot_spec
 
 if TYPE_CHECKING:
     from ..robot import RobotController
     from .session import FoxgloveSession
 
 COUNTERS_PERIOD = 1.0
+MODEL_PERIOD = 2.0
+"""s between re-sends of the robot model (a new subscriber has it within this)."""
 TRUTH_PERIOD = 0.25
 
 
@@ -76,7 +79,8 @@ class FoxgloveHub:
     def __init__(self, controller: RobotController, *, emulator: Any | None = None) -> None:
         self.controller = controller
         self._emulator = emulator
-        self.channels = [LiveChannel(i + 1, spec) for i, spec in enumerate(channel_specs())]
+        specs = [*channel_specs(), robot_spec()]
+        self.channels = [LiveChannel(i + 1, spec) for i, spec in enumerate(specs)]
         self.by_topic = {channel.spec.topic: channel for channel in self.channels}
         self.sessions: set[FoxgloveSession] = set()
         self.statuses: dict[str, tuple[int, str]] = {}
@@ -177,7 +181,7 @@ class FoxgloveHub:
                 session.send_text(wsproto.remove_status(gone))
 
     async def _periodic(self) -> None:
-        last_counters = 0.0
+        last_counters = last_model = 0.0
         while True:
             await asyncio.sleep(TRUTH_PERIOD if self._emulator is not None else COUNTERS_PERIOD)
             if not any(session.subscriptions for session in self.sessions):
@@ -186,6 +190,9 @@ class FoxgloveHub:
             if now - last_counters >= COUNTERS_PERIOD:
                 last_counters = now
                 self.publish(*counters_record(now, asdict(self.controller.link.stats)))
+            if now - last_model >= MODEL_PERIOD:
+                last_model = now
+                self.publish(ROBOT, now, robot_model(now))
             if self._emulator is not None:
                 with self._emulator.lock:
                     truth = self._emulator.emulator.ground_truth

@@ -67,13 +67,17 @@ def test_a_viewer_gets_pose_odometry_and_tf_at_the_poll_rate_with_foxglove_schem
             assert fox.channels["/pose"]["encoding"] == "protobuf"
             assert fox.channels["/tf"]["schemaName"] == "foxglove.FrameTransform"
             assert fox.channels["/odometry"]["encoding"] == "json"
-            for subscription, topic in enumerate(("/pose", "/odometry", "/tf")):
+            assert fox.channels["/robot"]["schemaName"] == "foxglove.SceneUpdate"
+            for subscription, topic in enumerate(("/pose", "/odometry", "/tf", "/robot",
+                                                  "/link/counters")):
                 fox.subscribe(topic, subscription)
-            fox.pump(2.0)
+            fox.pump(2.5)
         finally:
             fox.close()
     counts = [len(fox.data.get(s, [])) for s in range(3)]
-    assert min(counts) >= 0.5 * POLL_HZ * 2.0, counts  # 2 s at 50 Hz, wide margin
+    assert min(counts) >= 0.5 * POLL_HZ * 2.5, counts  # 2.5 s at 50 Hz, wide margin
+    assert fox.data.get(3) and fox.data.get(4), "robot model and link counters"
+    assert "rx_frames" in json.loads(fox.data[4][-1][1])
     odometry = [json.loads(payload) for _, payload in fox.data[1]]
     assert {"pose", "twist", "seq"} <= set(odometry[-1])
     assert [m["seq"] for m in odometry] == sorted(m["seq"] for m in odometry)
