@@ -105,8 +105,9 @@ class Rig:
 
 
 @contextmanager
-def rig(poll_hz: float) -> Iterator[Rig]:
-    """The live rig at poll_hz, in Run mode, its serial port's writes stamped."""
+def rig(poll_hz: float, **overrides: Any) -> Iterator[Rig]:
+    """The live rig at poll_hz, in Run mode, its serial port's writes stamped; overrides are
+    more settings (an output to switch on)."""
     written: list[tuple[float, Any]] = []
     original = serial.serial_for_url
 
@@ -131,6 +132,7 @@ def rig(poll_hz: float) -> Iterator[Rig]:
                 "serial": handle.url, "viser": False, "poll_hz": poll_hz,
                 "profile": DEMO_PROFILE_PATH, "command_timeout": 2.0,
                 "max_linear_accel": 1e4, "max_angular_accel": 1e4,  # no ramp: one frame each
+                "foxglove": False, **overrides,
             }
             with live_server(Settings(**values)) as (url, app):
                 controller = app.state.controller
