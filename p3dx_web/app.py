@@ -20,7 +20,7 @@ from .deps import EXCEPTION_HANDLERS
 from .link import RobotLink
 from .profile import DEMO_PROFILE_PATH, load_requests
 from .robot import RobotController
-from .routers import config, control, recording, state
+from .routers import config, control, recording, replay, state
 from .scene_listener import SceneListener
 from .settings import Settings
 from .ws import OdometryFanout, TeleopHub
@@ -50,6 +50,10 @@ def install_access(app: FastAPI, settings: Settings) -> None:
     upgrades, before any handler runs.
     """
     policy = AccessPolicy.build(settings.token, settings.private, settings.allow_origin)
+    if settings.replay is not None:  # inside the access check: 409 only for allowed callers
+        from .routers.replay import ReplayGuard
+
+        app.add_middleware(ReplayGuard)
     app.add_middleware(AccessMiddleware, policy=policy)
 
 
@@ -72,6 +76,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(config.router)
     app.include_router(control.router)
     app.include_router(recording.router)
+    app.include_router(replay.router)
     app.include_router(ws_router)
     page = static_dir()
     if page is not None:
@@ -85,6 +90,10 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     profile_path = settings.profile or (DEMO_PROFILE_PATH if settings.demo else None)
     profile = load_requests(profile_path) if profile_path else []
     app.state.emulator = None
+    app.state.replay = None
+    if settings.replay is not None:
+        await _start_replay(app, settings, stack)
+        return
     timeout = settings.transaction_timeout
     if settings.demo:
         from emulator.transport import serve_pty
@@ -112,6 +121,32 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     # then the emulator.
     link.start()
     stack.callback(link.close)
+
+
+async def _start_replay(app: FastAPI, settings: Settings,
+                        stack: contextlib.AsyncExitStack) -> None:
+    """A recording instead of a robot: a link never started, the player as its observer's
+    source, the same outputs (WS, scene) as live."""
+    from .recording.replay import Player
+
+    assert settings.replay is not None
+    link = RobotLink(f"replay:{settings.replay.name}", poll_hz=settings.poll_hz)
+    controller = RobotController(settings, link, asyncio.get_running_loop())
+    app.state.controller = controller
+    app.state.recording = None
+    stack.callback(controller.bus.stop)
+    app.state.odometry_fanout = OdometryFanout()
+    app.state.teleop = TeleopHub(controller)
+    controller.bus.add_listener(app.state.odometry_fanout)
+    controller.bus.add_listener(app.state.teleop)
+    app.state.viser_url = None
+    if settings.viser:
+        await _start_viser(app, settings, controller, stack)
+    player = await asyncio.to_thread(Player, settings.replay, controller,
+                                     speed=settings.replay_speed)
+    app.state.replay = player
+    player.begin()
+    stack.callback(player.close)
 
 
 async def _start_recording(app: FastAPI, settings: Settings, controller: RobotController,

@@ -25,6 +25,10 @@ def build_parser() -> argparse.ArgumentParser:
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--serial", help="device path or pyserial URL (default /dev/ttyACM0)")
     source.add_argument("--demo", action="store_true", help="drive the built-in emulator")
+    source.add_argument("--replay", metavar="FILE",
+                        help="serve a recording (MCAP) read-only instead of a robot")
+    parser.add_argument("--speed", type=float, dest="replay_speed",
+                        help="replay speed factor (default 1)")
     parser.add_argument("--host", help="bind address for API and viser (default 127.0.0.1)")
     parser.add_argument("--port", type=int, help="HTTP port (default 8000; 0 picks a free one)")
     parser.add_argument("--viser-port", type=int, help="viser port (default 8080)")
@@ -85,6 +89,22 @@ def _exit_cleanly(signum: int, frame: object) -> None:
     raise SystemExit(0)
 
 
+def _recording_problem(settings: Settings) -> str | None:
+    """Why --record or --replay cannot work (extra missing, unreadable file), else None."""
+    if not (settings.record or settings.replay is not None):
+        return None
+    try:
+        from .recording.replay import ReplayError, check
+    except ImportError:
+        return "recording and replay need the record extra: pip install 'p3dx-web[record]'"
+    if settings.replay is not None:
+        try:
+            check(settings.replay)
+        except ReplayError as exc:
+            return f"cannot replay {settings.replay}: {exc}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: exit 2 on bad settings or profile, 1 if the server could not start."""
     try:
@@ -93,6 +113,10 @@ def main(argv: list[str] | None = None) -> int:
         messages = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'settings'}: {e['msg']}"
                              for e in exc.errors())
         print(f"p3dx-web: bad settings: {messages}", file=sys.stderr)
+        return 2
+    problem = _recording_problem(settings)
+    if problem is not None:
+        print(f"p3dx-web: {problem}", file=sys.stderr)
         return 2
     signal.signal(signal.SIGTERM, _exit_cleanly)
     try:

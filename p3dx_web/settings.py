@@ -48,6 +48,9 @@ class Settings(BaseSettings):
     record_max_bytes: int = Field(DEFAULT_RECORD_MAX_BYTES, ge=1 << 20)
     record_max_seconds: float = Field(3600.0, gt=0.0, allow_inf_nan=False)
     record_quota_bytes: int = Field(DEFAULT_RECORD_QUOTA_BYTES, ge=1 << 20)
+    replay: Path | None = None
+    """Serve a recording instead of a robot (read-only)."""
+    replay_speed: float = Field(1.0, gt=0.0, le=100.0, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _within_hardware(self) -> Self:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import re
 import struct
@@ -139,10 +140,8 @@ def enforce_quota(directory: Path, quota: int, keep: Path | None = None) -> list
             break
         if keep is not None and path == keep:
             continue
-        try:
+        with contextlib.suppress(FileNotFoundError):
             path.unlink()
-        except FileNotFoundError:
-            pass
         total -= sizes[path]
         deleted.append(path.name)
     return deleted

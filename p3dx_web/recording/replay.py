@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import bisect
 import json
+import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -67,7 +68,7 @@ def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], list[tuple[fl
                     odometry.append((stamp, json.loads(message.data)))
     except OSError as exc:
         raise ReplayError(exc.strerror or str(exc)) from exc
-    except (McapError, ValueError, KeyError, EOFError, AssertionError) as exc:
+    except (McapError, ValueError, KeyError, EOFError, AssertionError, struct.error) as exc:
         raise ReplayError(f"not a readable MCAP recording ({exc.__class__.__name__}: {exc})"
                           ) from exc
     if not wire:
@@ -89,7 +90,7 @@ def derive(wire: list[tuple[float, str, bytes]]) -> list[ReplayedExchange]:
                 except ProtocolError:
                     continue
                 if not isinstance(message, Response):
-                    pending = message  # type: ignore[assignment]
+                    pending = message
             continue
         for message in reader.feed(data):
             assert isinstance(message, Response)
@@ -100,6 +101,15 @@ def derive(wire: list[tuple[float, str, bytes]]) -> list[ReplayedExchange]:
                 out.append(ReplayedExchange(stamp, pending, message))
                 pending = None
     return out
+
+
+def check(path: Path) -> int:
+    """The number of exchanges path replays; ReplayError if it cannot be replayed."""
+    _odometry, wire = _read(path)
+    count = len(derive(wire))
+    if not count:
+        raise ReplayError("no request in it drew an answer")
+    return count
 
 
 class Observer(Protocol):

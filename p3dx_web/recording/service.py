@@ -11,16 +11,17 @@ import asyncio
 import contextlib
 import time
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .. import __version__
+from ..events import Event
 from ..schemas import LedConfig, PidConfig, RobotConfig
 from . import files
 from .channels import CONFIG, Record, _json
 from .recorder import Recorder, Truth
-from .writer import RotatingWriter, metadata_of
+from .writer import Opener, RotatingWriter, metadata_of
 
 if TYPE_CHECKING:
     from ..robot import RobotController
@@ -28,6 +29,14 @@ if TYPE_CHECKING:
 
 STOP_WAIT = 5.0
 """s the shutdown waits for the last file to be finished."""
+
+
+@dataclass(frozen=True, slots=True)
+class RecordingStopped(Event):
+    """A recording ended by itself: a write error (disk full); the file is kept as it is."""
+
+    file: str | None
+    reason: str
 
 
 def config_values(controller: RobotController) -> dict[str, dict[str, Any]]:
@@ -54,6 +63,8 @@ class RecordingService:
         self._finishing: list[Recorder] = []
         self.last_file: str | None = None
         self.error: str | None = None
+        self.opener: Opener | None = None
+        """How files are opened (None: the writer's own); a test seam for a failing disk."""
 
     @property
     def active(self) -> bool:
@@ -71,6 +82,8 @@ class RecordingService:
                                 max_bytes=settings.record_max_bytes,
                                 max_seconds=settings.record_max_seconds,
                                 quota=settings.record_quota_bytes, preamble=self._preamble)
+        if self.opener is not None:
+            writer.opener = self.opener
         recorder = Recorder(writer, counters=lambda: asdict(controller.link.stats),
                             truth=self._truth, on_stopped=self._stopped_from_thread)
         self.error = None
@@ -110,6 +123,7 @@ class RecordingService:
             return
         self.error = reason
         self.stop()
+        self.controller.bus.publish(RecordingStopped(time.time(), self.last_file, reason))
 
     def _changed(self) -> None:
         if self._on_change is not None:

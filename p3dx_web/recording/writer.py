@@ -7,6 +7,7 @@ non-seeking reader up to its last flush.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -42,7 +43,7 @@ class RotatingWriter:
         self.max_seconds = max_seconds
         self.quota = quota
         self.chunk_size = chunk_size
-        self._opener = opener
+        self.opener = opener
         self._preamble = preamble
         """Records that open every file (the accepted configuration), so each stands alone."""
         self.path: Path | None = None
@@ -78,7 +79,7 @@ class RotatingWriter:
     def _open(self, stamp: float) -> None:
         self.directory.mkdir(parents=True, exist_ok=True)
         path = self.directory / file_name(stamp, self.directory)
-        self._stream = self._opener(path)
+        self._stream = self.opener(path)
         self.path, self._started = path, stamp
         self.files.append(path.name)
         writer = Writer(self._stream, chunk_size=self.chunk_size,
@@ -120,10 +121,8 @@ class RotatingWriter:
         stream = self._stream
         self._writer = self._stream = None
         if stream is not None:
-            try:
+            with contextlib.suppress(OSError):
                 stream.close()
-            except OSError:
-                pass
 
 
 def metadata_of(version: str, settings: dict[str, Any], url: str,
