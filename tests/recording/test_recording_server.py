@@ -1,0 +1,212 @@
+"""Recording a real server on the real emulator, read back with `mcap`'s own reader."""
+
+from __future__ import annotations
+
+import errno
+import io
+import json
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import pytest
+
+pytest.importorskip("mcap", reason="the record extra is not installed")
+
+from fastapi.testclient import TestClient
+from mcap.reader import make_reader
+
+from emulator import Emulator, EmulatorConfig
+from emulator.transport import serve_pty
+from p3dx_web.events import Event, WireFrame
+from p3dx_web.recording.service import RecordingStopped
+from protocol import FrameReader, Response
+from tests.web.conftest import controller_of, running_client, server_settings, wait_for
+
+TOKEN = "recording-test-token-0123456789"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+RECORD_SECONDS = 3.0
+FOXGLOVE = {"/pose": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform",
+            "/log": "foxglove.Log"}
+P3DX = {"/wire": "p3dx.WireFrame", "/odometry": "p3dx.Odometry", "/command": "p3dx.Command",
+        "/link/counters": "p3dx.LinkCounters", "/config": "p3dx.Config",
+        "/truth": "p3dx.GroundTruth"}
+
+
+def finished(client: TestClient) -> None:
+    """Wait until every stopped recorder has written its summary."""
+    service = client.app.state.recording  # type: ignore[attr-defined]
+    for recorder in service._finishing:
+        assert recorder.join(20)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    """One recording of a few seconds of driving over REST; its bytes and listing."""
+    directory = tmp_path_factory.mktemp("recordings")
+    board = serve_pty(Emulator(EmulatorConfig(watchdog_ms=2000)))
+    try:
+        settings = server_settings(board, record_dir=directory, token=TOKEN)
+        with running_client(settings) as client:
+            status = client.post("/api/recording", json={"active": True}, headers=AUTH).json()
+            assert status["active"] is True
+            assert client.post("/api/mode", json={"mode": "run"}, headers=AUTH).status_code == 200
+            controller = controller_of(client)
+            rx_before = controller.link.stats.rx_frames
+            deadline = time.monotonic() + RECORD_SECONDS
+            while time.monotonic() < deadline:
+                client.post("/api/velocity", json={"linear": 0.3, "angular": 0.5}, headers=AUTH)
+                time.sleep(0.1)
+            status = client.post("/api/recording", json={"active": False}, headers=AUTH).json()
+            assert status["active"] is False
+            finished(client)
+            rx = controller.link.stats.rx_frames - rx_before
+            listing = client.get("/api/recordings").json()
+            [item] = listing
+            response = client.get(f"/api/recordings/{item['name']}")
+            assert response.status_code == 200
+            missing = [client.get(f"/api/recordings/{name}").status_code
+                       for name in ("..%2F..%2Fetc%2Fpasswd", "p3dx-20990101T000000.000Z.mcap",
+                                    "..", "%2Fetc%2Fpasswd")]
+            yield {"item": item, "data": response.content, "rx": rx, "missing": missing,
+                   "path": directory / item["name"], "poll_hz": settings.poll_hz}
+    finally:
+        board.close()
+
+
+def read(data: bytes) -> tuple[Any, dict[str, list[tuple[int, bytes]]], list[Any]]:
+    """(summary, messages by topic, metadata records) with mcap's seeking reader."""
+    reader = make_reader(io.BytesIO(data))
+    by_topic: dict[str, list[tuple[int, bytes]]] = {}
+    for _schema, channel, message in reader.iter_messages(log_time_order=False):
+        by_topic.setdefault(channel.topic, []).append((message.log_time, message.data))
+    return reader.get_summary(), by_topic, list(reader.iter_metadata())
+
+
+def test_listing_and_download(recorded: dict[str, Any]) -> None:
+    item = recorded["item"]
+    assert item["name"].startswith("p3dx-") and item["name"].endswith(".mcap")
+    assert item["size"] == len(recorded["data"]) and item["complete"] is True
+    assert RECORD_SECONDS - 0.5 <= item["duration"] <= RECORD_SECONDS + 3.0
+    assert abs(item["start"] - time.time()) < 600
+    assert recorded["missing"] == [404, 404, 404, 404]
+
+
+def test_channels_schemas_and_counts(recorded: dict[str, Any]) -> None:
+    summary, by_topic, [metadata] = read(recorded["data"])
+    schemas = {c.topic: (summary.schemas[c.schema_id].name, c.message_encoding,
+                         summary.schemas[c.schema_id].encoding)
+               for c in summary.channels.values()}
+    for topic, name in FOXGLOVE.items():
+        assert schemas[topic] == (name, "protobuf", "protobuf")
+    for topic, name in P3DX.items():
+        assert schemas[topic] == (name, "json", "jsonschema")
+    odometry = by_topic["/odometry"]
+    expected = recorded["poll_hz"] * recorded["item"]["duration"]
+    assert 0.3 * expected <= len(odometry) <= 1.5 * expected + 10
+    assert len(by_topic["/pose"]) == len(by_topic["/tf"]) == len(odometry)
+    assert len(by_topic["/link/counters"]) >= 2
+    commands = [json.loads(d) for _, d in by_topic["/command"]]
+    assert commands and {c["source"] for c in commands} >= {"rest"}
+    assert {json.loads(d)["kind"] for _, d in by_topic["/config"]} == {"robot", "pid", "led"}
+    assert metadata.name == "p3dx-web"
+    settings = json.loads(metadata.metadata["settings"])
+    assert "token" not in settings and TOKEN.encode() not in recorded["data"]
+    assert metadata.metadata["serial_url"].startswith("/dev/")
+    assert json.loads(metadata.metadata["geometry"])["baseline"] > 0
+
+
+def test_log_has_the_mode_change(recorded: dict[str, Any]) -> None:
+    _summary, by_topic, _ = read(recorded["data"])
+    texts = [data for _, data in by_topic["/log"]]
+    assert any(b"mode config -> run" in text for text in texts)
+
+
+def test_raw_frames_decode_to_exactly_the_recorded_odometry(recorded: dict[str, Any]) -> None:
+    _summary, by_topic, _ = read(recorded["data"])
+    reader = FrameReader()  # CRC checked
+    answers: list[Response] = []
+    for _, data in by_topic["/wire"]:
+        frame = json.loads(data)
+        if frame["direction"] == "rx":
+            answers += [m for m in reader.feed(bytes.fromhex(frame["data"]))
+                        if isinstance(m, Response)]
+    assert reader.crc_errors == 0
+    odometry = [json.loads(d) for _, d in by_topic["/odometry"]]
+    i = 0
+    for message in odometry:  # every odometry message is the next matching answer, exactly
+        while i < len(answers) and not _same(answers[i], message):
+            i += 1
+        assert i < len(answers), f"odometry seq {message['seq']} matches no recorded frame"
+        i += 1
+    assert len(odometry) > 20
+
+
+def _same(answer: Response, message: dict[str, Any]) -> bool:
+    pose, twist, ticks = message["pose"], message["twist"], message["ticks"]
+    return (answer.position_x, answer.position_y, answer.velocity_linear,
+            answer.velocity_angular, answer.ticks_left, answer.ticks_right,
+            answer.delta_millis) == (pose["x"], pose["y"], twist["linear"], twist["angular"],
+                                     ticks["left"], ticks["right"], message["delta_ms"])
+
+
+class FullDisk(io.FileIO):
+    """A real file that fails like a full disk once it holds limit bytes."""
+
+    def __init__(self, path: Path, limit: int) -> None:
+        super().__init__(path, "xb")
+        self.limit = limit
+
+    def write(self, data: Any) -> int:
+        if self.tell() + len(data) > self.limit:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return super().write(data)
+
+
+class Collect:
+    """A bus listener keeping the events of some kinds."""
+
+    def __init__(self, *kinds: type) -> None:
+        self.accepts = kinds
+        self.events: list[Event] = []
+
+    def on_event(self, event: Event) -> None:
+        self.events.append(event)
+
+    def stop(self) -> None:
+        pass
+
+
+def test_disk_full_stops_the_recording_and_not_the_link(tmp_path: Path) -> None:
+    board = serve_pty(Emulator(EmulatorConfig(watchdog_ms=2000)))
+    try:
+        with running_client(server_settings(board, record_dir=tmp_path)) as client:
+            controller = controller_of(client)
+            service = client.app.state.recording  # type: ignore[attr-defined]
+
+            def small_disk(path: Path) -> IO[bytes]:
+                return io.BufferedWriter(FullDisk(path, 40_000))
+
+            service.opener = small_disk
+            stopped = Collect(RecordingStopped)
+            controller.bus.add_listener(stopped)
+            client.post("/api/mode", json={"mode": "run"})
+            reconnects, stalls = controller.link.stats.reconnects, controller.link.stats.stalls
+            assert client.post("/api/recording", json={"active": True}).json()["active"]
+            wait_for(lambda: stopped.events, timeout=60, what="the recording to stop")
+            status = client.get("/api/recording").json()
+            assert status["active"] is False and "No space left" in status["error"]
+            [event] = stopped.events
+            assert isinstance(event, RecordingStopped) and "No space left" in event.reason
+            rx = controller.link.stats.rx_frames
+            wait_for(lambda: controller.link.stats.rx_frames >= rx + 25, timeout=20,
+                     what="the link to go on exchanging after the failure")
+            assert controller.link.connected and controller.mode.value == "run"
+            assert (controller.link.stats.reconnects, controller.link.stats.stalls) == (
+                reconnects, stalls)
+            assert not controller.bus.wants(WireFrame)  # the recorder left the bus
+            [path] = tmp_path.iterdir()
+            assert 0 < path.stat().st_size <= 40_000
+    finally:
+        board.close()
