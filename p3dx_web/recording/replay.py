@@ -16,7 +16,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import IO, Any, Protocol
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -48,15 +48,32 @@ class ReplayedExchange:
     answer: Response
 
 
+MAGIC = b"\x89MCAP0\r\n"
+RECOVER = "recover it with `python -m p3dx_web.recording.recover FILE NEW.mcap`"
+
+
+def _check_ends(stream: IO[bytes]) -> None:
+    """ReplayError unless the file starts and ends with MCAP's magic."""
+    if stream.read(len(MAGIC)) != MAGIC:
+        raise ReplayError("not an MCAP file (empty, or no MCAP magic at its start)")
+    stream.seek(0, 2)
+    if stream.tell() < 2 * len(MAGIC):
+        raise ReplayError(f"it is cut short (no MCAP footer: killed or disk full?); {RECOVER}")
+    stream.seek(-len(MAGIC), 2)
+    if stream.read(len(MAGIC)) != MAGIC:
+        raise ReplayError(f"it is cut short (no MCAP footer: killed or disk full?); {RECOVER}")
+    stream.seek(0)
+
+
 def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], list[tuple[float, str, bytes]]]:
     """(recorded odometry, wire records) of a complete file; ReplayError otherwise."""
     try:
         with path.open("rb") as stream:
+            _check_ends(stream)
             reader = make_reader(stream)
             summary = reader.get_summary()
             if summary is None:
-                raise ReplayError("it has no summary (truncated?); recover it with "
-                                  "`python -m p3dx_web.recording.recover FILE NEW`")
+                raise ReplayError(f"it has no summary; {RECOVER}")
             odometry, wire = [], []
             for _schema, channel, message in reader.iter_messages(
                     topics=[WIRE, ODOMETRY], log_time_order=False):
