@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import io
 import json
+import struct
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,6 +17,7 @@ pytest.importorskip("mcap", reason="the record extra is not installed")
 
 from fastapi.testclient import TestClient
 from mcap.reader import make_reader
+from starlette.websockets import WebSocketDisconnect
 
 from emulator import Emulator, EmulatorConfig
 from emulator.transport import serve_pty
@@ -210,3 +212,48 @@ def test_disk_full_stops_the_recording_and_not_the_link(tmp_path: Path) -> None:
             assert 0 < path.stat().st_size <= 40_000
     finally:
         board.close()
+
+
+def test_replay_reproduces_the_recorded_odometry(recorded: dict[str, Any]) -> None:
+    from p3dx_web.app import create_app
+    from p3dx_web.events import Odometry
+    from p3dx_web.settings import Settings
+
+    settings = Settings(replay=recorded["path"], replay_speed=20.0, viser=False)
+    with TestClient(create_app(settings), base_url="http://127.0.0.1:8000") as client:
+        controller = controller_of(client)
+        seen = Collect(Odometry)
+        controller.bus.add_listener(seen)
+        assert client.post("/api/replay", json={"playing": False}).status_code == 200
+        seen.events.clear()
+        status = client.post("/api/replay", json={"position": 0, "playing": True}).json()
+        total = status["exchanges"]
+        wait_for(lambda: client.get("/api/replay").json()["played"] == total, timeout=60,
+                 what="the replay to reach the end")
+        status = client.get("/api/replay").json()
+        assert status["recorded"] is not None and status["position"] > 0
+        refused = [client.post("/api/mode", json={"mode": "run"}),
+                   client.post("/api/velocity", json={"linear": 0.1, "angular": 0.0}),
+                   client.put("/api/config/robot", json={}),
+                   client.post("/api/recording", json={"active": True})]
+        assert [r.status_code for r in refused] == [409] * 4
+        assert all(r.json()["result"] == "replaying" for r in refused[:3])
+        with pytest.raises(WebSocketDisconnect), client.websocket_connect("/ws/teleop"):
+            pass
+    _summary, by_topic, _ = read(recorded["data"])
+    recorded_odometry = [json.loads(d) for _, d in by_topic["/odometry"]]
+    replayed = [e.message for e in seen.events if isinstance(e, Odometry)]
+    assert [_odometry_fields(m) for m in replayed] == [
+        _odometry_fields(m) for m in recorded_odometry]
+
+
+def _odometry_fields(message: dict[str, Any]) -> tuple[Any, ...]:
+    """What the frames carry; the command as the float32 the wire holds (live, the message
+    has the arbiter's float64 before encoding)."""
+    command = message["command"]
+    return (message["pose"], message["twist"], message["ticks"], message["delta_ms"],
+            _f32(command["linear"]), _f32(command["angular"]))
+
+
+def _f32(value: float) -> float:
+    return float(struct.unpack("<f", struct.pack("<f", value))[0])
