@@ -56,12 +56,55 @@ function showList(items) {
   }));
 }
 
+// ---- replay (the server was started with --replay FILE) ----
+
+function showReplay(status) {
+  const box = card.querySelector('[data-testid="replay"]');
+  box.hidden = false;
+  const play = box.querySelector('[data-testid="replay-play"]');
+  play.textContent = status.playing ? "Pause" : "Play";
+  play.dataset.playing = status.playing ? "true" : "false";
+  const seek = box.querySelector('[data-testid="replay-seek"]');
+  seek.max = String(status.duration);
+  if (document.activeElement !== seek) seek.value = String(status.position);
+  box.querySelector('[data-testid="replay-time"]').textContent =
+    `${formatDuration(status.position)} / ${formatDuration(status.duration)} · ${status.file}`;
+  const speed = box.querySelector('[data-testid="replay-speed"]');
+  if (document.activeElement !== speed) speed.value = String(status.speed);
+}
+
+async function controlReplay(change) {
+  const result = await callApi("POST", "/api/replay", change);
+  if (result.ok) showReplay(result.body);
+}
+
+async function refreshReplay() {
+  const result = await callApi("GET", "/api/replay");
+  if (result.ok) showReplay(result.body);
+}
+
+function startReplay() {
+  const box = card.querySelector('[data-testid="replay"]');
+  card.querySelector(".record-controls").hidden = true;
+  box.querySelector('[data-testid="replay-play"]').addEventListener("click", (event) => {
+    controlReplay({ playing: event.currentTarget.dataset.playing !== "true" });
+  });
+  box.querySelector('[data-testid="replay-seek"]').addEventListener("change", (event) => {
+    controlReplay({ position: Number(event.currentTarget.value) });
+  });
+  box.querySelector('[data-testid="replay-speed"]').addEventListener("change", (event) => {
+    controlReplay({ speed: Number(event.currentTarget.value) });
+  });
+  setInterval(refreshReplay, POLL_MS / 4);
+}
+
 async function refresh() {
   const status = await callApi("GET", "/api/recording");
   if (status.status === 503) {  // the record extra is not installed: no card
     card.hidden = true;
     return false;
   }
+  card.hidden = false;
   if (status.ok) showStatus(status.body);
   const list = await callApi("GET", "/api/recordings");
   if (list.ok) showList(list.body);
@@ -79,9 +122,17 @@ async function toggle(event) {
   refresh();
 }
 
-if (card) {
+async function start() {
+  const replay = await callApi("GET", "/api/replay");
+  if (replay.ok) {
+    card.hidden = false;
+    card.querySelector("h2 .title").textContent = "Replay";
+    showReplay(replay.body);
+    startReplay();
+    return;
+  }
   card.querySelector('[data-testid="record-button"]').addEventListener("click", toggle);
-  refresh().then((shown) => {
-    if (shown) setInterval(refresh, POLL_MS);
-  });
+  if (await refresh()) setInterval(refresh, POLL_MS);
 }
+
+if (card) start();
