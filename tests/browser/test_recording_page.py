@@ -36,7 +36,8 @@ def open_page(browser: Browser, url: str) -> tuple[Page, list[str]]:
 
 def test_record_button_stops_and_starts(browser: Browser, server: Server) -> None:
     page, errors = open_page(browser, server.base_url + "/")
-    button, indicator = page.get_by_test_id("record-button"), page.get_by_test_id("record-indicator")
+    button = page.get_by_test_id("record-button")
+    indicator = page.get_by_test_id("record-indicator")
     wait_until(lambda: button.inner_text() == "Stop recording", what="the running recording")
     assert indicator.is_visible()
     button.click()
