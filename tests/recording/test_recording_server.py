@@ -23,7 +23,7 @@ from emulator import Emulator, EmulatorConfig
 from emulator.transport import serve_pty
 from p3dx_web.events import Event, WireFrame
 from p3dx_web.recording.service import RecordingStopped
-from protocol import FrameReader, Response
+from protocol import FRAME_SIZE, FrameReader, Response, decode
 from tests.web.conftest import controller_of, running_client, server_settings, wait_for
 
 TOKEN = "recording-test-token-0123456789"
@@ -257,3 +257,16 @@ def _odometry_fields(message: dict[str, Any]) -> tuple[Any, ...]:
 
 def _f32(value: float) -> float:
     return float(struct.unpack("<f", struct.pack("<f", value))[0])
+
+
+def test_batch_columns_match_the_decoder(recorded: dict[str, Any]) -> None:
+    from p3dx_web.recording.batch import wire_columns
+
+    stamps, frames = wire_columns(recorded["path"])
+    _summary, by_topic, _ = read(recorded["data"])
+    rx = [json.loads(d) for _, d in by_topic["/wire"]]
+    whole = [bytes.fromhex(f["data"]) for f in rx if f["direction"] == "rx" and f["ok"]]
+    decoded = [decode(frame) for frame in whole if len(frame) == FRAME_SIZE]  # CRC checked
+    assert len(frames) == len(stamps) == len(decoded) > 20
+    assert [int(t) for t in frames["ticks_left"]] == [m.ticks_left for m in decoded]
+    assert [float(x) for x in frames["position_x"]] == [m.position_x for m in decoded]
