@@ -106,6 +106,10 @@ class Recorder:
             else:
                 for record in records_of(event):
                     self.writer.write(record)
+                # A backlog would keep this thread running (a non-empty queue's get() keeps
+                # the GIL) until CPython's switch interval (5 ms by default) forces a switch,
+                # while the link thread waits with a command in hand: hand the GIL over.
+                time.sleep(0)
             now = time.time()
             if self._counters is not None and now >= next_counters:
                 next_counters = now + COUNTERS_PERIOD
