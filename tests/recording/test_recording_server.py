@@ -270,3 +270,26 @@ def test_batch_columns_match_the_decoder(recorded: dict[str, Any]) -> None:
     assert len(frames) == len(stamps) == len(decoded) > 20
     assert [int(t) for t in frames["ticks_left"]] == [m.ticks_left for m in decoded]
     assert [float(x) for x in frames["position_x"]] == [m.position_x for m in decoded]
+
+
+def test_foxglove_channels_decode_to_the_odometry_pose(recorded: dict[str, Any]) -> None:
+    """/pose and /tf through a generic protobuf decoder built from the file's own schemas."""
+    from mcap_protobuf.decoder import DecoderFactory
+
+    reader = make_reader(io.BytesIO(recorded["data"]), decoder_factories=[DecoderFactory()])
+    decoded: dict[str, list[Any]] = {"/pose": [], "/tf": [], "/log": []}
+    for _s, channel, _m, message in reader.iter_decoded_messages(
+            topics=list(decoded), log_time_order=False):
+        decoded[channel.topic].append(message)
+    _summary, by_topic, _ = read(recorded["data"])
+    odometry = [json.loads(d) for _, d in by_topic["/odometry"]]
+    assert len(decoded["/pose"]) == len(decoded["/tf"]) == len(odometry)
+    for pose, tf, message in zip(decoded["/pose"], decoded["/tf"], odometry, strict=True):
+        expected = message["pose"]
+        assert (pose.frame_id, tf.parent_frame_id, tf.child_frame_id) == (
+            "odom", "odom", "base_link")
+        assert (pose.pose.position.x, pose.pose.position.y) == (expected["x"], expected["y"])
+        assert (tf.translation.x, tf.rotation.z, tf.rotation.w) == (
+            expected["x"], expected["orientation"]["z"], expected["orientation"]["w"])
+        assert abs(pose.timestamp.seconds + pose.timestamp.nanos / 1e9 - message["stamp"]) < 1e-6
+    assert any("mode config -> run" in log.message for log in decoded["/log"])

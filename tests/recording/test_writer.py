@@ -152,3 +152,25 @@ def test_killed_file_reads_up_to_the_last_flush(tmp_path: Path) -> None:
         seen = [json.loads(data)["i"] for _t, _ns, data in files.read_until_cut(stream)]
     assert seen[:500] == list(range(500))
 
+
+
+def test_rotation_by_duration_starts_each_file_with_the_preamble(tmp_path: Path) -> None:
+    def preamble(stamp: float) -> list[tuple[str, float, bytes]]:
+        return [("/config", stamp, b'{"kind":"robot","values":{}}')]
+
+    writer = writer_in(tmp_path, max_seconds=10.0, preamble=preamble)
+    start = 1797450000.0
+    for i in range(250):  # 25 s of log time at 10 Hz
+        writer.write(("/wire", start + i * 0.1, b'{"direction":"rx","ok":true,"data":""}'))
+    writer.finish()
+    paths = files.recordings(tmp_path)
+    assert len(paths) == 3
+    for path in paths:
+        with path.open("rb") as stream:
+            reader = make_reader(stream)
+            summary = reader.get_summary()
+            assert summary is not None and summary.statistics is not None
+            span = summary.statistics.message_end_time - summary.statistics.message_start_time
+            assert span < 10e9
+            first = next(reader.iter_messages(log_time_order=True))
+            assert first[1].topic == "/config"
