@@ -69,6 +69,11 @@ function showReplay(status) {
   if (document.activeElement !== seek) seek.value = String(status.position);
   box.querySelector('[data-testid="replay-time"]').textContent =
     `${formatDuration(status.position)} / ${formatDuration(status.duration)} · ${status.file}`;
+  const pose = status.recorded?.pose;
+  box.querySelector('[data-testid="replay-recorded"]').textContent = pose
+    ? `recorded estimate: x ${pose.x.toFixed(3)} m · y ${pose.y.toFixed(3)} m · ` +
+      `θ ${(pose.theta * 180 / Math.PI).toFixed(1)}°`
+    : "";
   const speed = box.querySelector('[data-testid="replay-speed"]');
   if (document.activeElement !== speed) speed.value = String(status.speed);
 }

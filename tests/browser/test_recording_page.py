@@ -35,6 +35,8 @@ def open_page(browser: Browser, url: str) -> tuple[Page, list[str]]:
 
 
 def test_record_button_stops_and_starts(browser: Browser, server: Server) -> None:
+    assert server.post("/api/mode", {"mode": "run"}).status_code == 200  # odometry to record
+    wait_until(lambda: server.http.get("/api/odometry").status_code == 200, 20, "odometry")
     page, errors = open_page(browser, server.base_url + "/")
     button = page.get_by_test_id("record-button")
     indicator = page.get_by_test_id("record-indicator")
@@ -72,6 +74,8 @@ def test_replay_controls(browser: Browser, server: Server) -> None:
         box, play = page.get_by_test_id("replay"), page.get_by_test_id("replay-play")
         wait_until(box.is_visible, what="the replay controls")
         assert not page.get_by_test_id("record-button").is_visible()
+        wait_until(lambda: "recorded estimate: x" in page.get_by_test_id("replay-recorded")
+                   .inner_text(), what="the recorded estimate beside the replayed one")
         wait_until(lambda: play.inner_text() == "Play", 30, "the replay at its end")
         page.get_by_test_id("replay-seek").fill("0")
         page.get_by_test_id("replay-seek").dispatch_event("change")
