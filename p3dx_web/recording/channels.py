@@ -95,7 +95,8 @@ Record = tuple[str, float, bytes]
 """(topic, wall-clock stamp in s, encoded message)."""
 
 
-def _json(value: Any) -> bytes:
+def json_bytes(value: Any) -> bytes:
+    """value as compact JSON."""
     return json.dumps(value, separators=(",", ":")).encode()
 
 
@@ -124,7 +125,7 @@ def log_record(stamp: float, level: Any, text: str) -> Record:
 
 
 def _wire(e: WireFrame) -> Iterator[Record]:
-    yield WIRE, e.stamp, _json({"direction": e.direction, "ok": e.ok, "data": e.data.hex()})
+    yield WIRE, e.stamp, json_bytes({"direction": e.direction, "ok": e.ok, "data": e.data.hex()})
 
 
 def _odometry(e: Odometry) -> Iterator[Record]:
@@ -135,11 +136,12 @@ def _odometry(e: Odometry) -> Iterator[Record]:
 
 
 def _command(e: CommandSent) -> Iterator[Record]:
-    yield COMMAND, e.stamp, _json({"linear": e.linear, "angular": e.angular, "source": e.source})
+    command = {"linear": e.linear, "angular": e.angular, "source": e.source}
+    yield COMMAND, e.stamp, json_bytes(command)
 
 
 def _config(e: ConfigAccepted) -> Iterator[Record]:
-    yield CONFIG, e.stamp, _json({"kind": e.kind, "values": e.values})
+    yield CONFIG, e.stamp, json_bytes({"kind": e.kind, "values": e.values})
 
 
 def _mode(e: ModeChanged) -> Iterator[Record]:
@@ -181,9 +183,9 @@ def records_of(event: object) -> Iterator[Record]:
 
 def counters_record(stamp: float, counters: dict[str, Any]) -> Record:
     """The link counters message."""
-    return COUNTERS, stamp, _json(counters)
+    return COUNTERS, stamp, json_bytes(counters)
 
 
 def truth_record(stamp: float, x: float, y: float, theta: float) -> Record:
     """The demo's ground truth message."""
-    return TRUTH, stamp, _json({"x": x, "y": y, "theta": theta})
+    return TRUTH, stamp, json_bytes({"x": x, "y": y, "theta": theta})

@@ -19,7 +19,7 @@ from .. import __version__
 from ..events import Event
 from ..schemas import LedConfig, PidConfig, RobotConfig
 from . import files
-from .channels import CONFIG, Record, _json
+from .channels import CONFIG, Record, json_bytes
 from .recorder import Recorder, Truth
 from .writer import Opener, RotatingWriter, metadata_of
 
@@ -110,7 +110,7 @@ class RecordingService:
         self._finishing.clear()
 
     def _preamble(self, stamp: float) -> list[Record]:
-        return [(CONFIG, stamp, _json({"kind": kind, "values": values}))
+        return [(CONFIG, stamp, json_bytes({"kind": kind, "values": values}))
                 for kind, values in config_values(self.controller).items()]
 
     def _stopped_from_thread(self, reason: str | None) -> None:
