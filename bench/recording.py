@@ -57,6 +57,7 @@ def run(quick: bool = False) -> list[Row]:
     latency: dict[bool, list[float]] = {False: [], True: []}
     cpu: dict[bool, list[float]] = {False: [], True: []}
     dropped = 0
+    failed = {False: 0, True: 0}
     with tempfile.TemporaryDirectory(prefix="p3dx-bench-rec-") as tmp:
         directory = Path(tmp)
         with rig(BUSY_POLL_HZ) as r:
@@ -64,7 +65,10 @@ def run(quick: bool = False) -> list[Row]:
                 for on in (False, True):
                     _switch(r.app, directory, on)
                     rate[on].append(_rate(r.app, seconds))
-                    latency[on] += command_latencies(r, count)[1]
+                    try:
+                        latency[on] += command_latencies(r, count)[1]
+                    except RuntimeError:  # a frame lost on a very loaded machine: turn left out
+                        failed[on] += 1
                     if on:
                         dropped += r.app.state.recording.recorder.dropped
                     _switch(r.app, directory, False)
@@ -92,8 +96,10 @@ def run(quick: bool = False) -> list[Row]:
         Row("paced link, recording on", on_rate, "exchanges/s",
             f"recorder queue drops {dropped}"),
         Row("paced link: recording on / off", on_rate / off_rate, "ratio", "target ≥ 0.97"),
-        Row("teleop → wire p99, recording off", off_p99, "ms", f"n={len(latency[False])}"),
-        Row("teleop → wire p99, recording on", on_p99, "ms", f"n={len(latency[True])}"),
+        Row("teleop → wire p99, recording off", off_p99, "ms",
+            f"n={len(latency[False])}, turns lost {failed[False]}"),
+        Row("teleop → wire p99, recording on", on_p99, "ms",
+            f"n={len(latency[True])}, turns lost {failed[True]}"),
         Row("teleop → wire p99: off / on", off_p99 / on_p99, "ratio",
             "target ≥ 0.97 (lower latency is better, so off/on)"),
         Row("server CPU at poll 50 Hz, recording off", off_cpu, "cores",

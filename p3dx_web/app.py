@@ -142,8 +142,10 @@ async def _start_replay(app: FastAPI, settings: Settings,
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)
+    link.connected = True  # the recording's link: the mode comes from its exchanges
     player = await asyncio.to_thread(Player, settings.replay, controller,
-                                     speed=settings.replay_speed)
+                                     speed=settings.replay_speed, tracker=link.tracker,
+                                     on_state=controller.on_state)
     app.state.replay = player
     player.begin()
     stack.callback(player.close)

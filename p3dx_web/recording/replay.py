@@ -14,6 +14,7 @@ import json
 import struct
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, Protocol
@@ -32,6 +33,7 @@ from protocol import (
     decode,
 )
 
+from ..mode import ModeTracker
 from .channels import ODOMETRY, WIRE
 
 
@@ -45,7 +47,8 @@ class ReplayedExchange:
 
     stamp: float
     request: Request
-    answer: Response
+    answer: Response | None
+    """None: no answer came before the next request went out (a timeout)."""
 
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -90,6 +93,7 @@ def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], list[tuple[fl
                           ) from exc
     if not wire:
         raise ReplayError("it holds no wire frames (/wire)")
+    wire.sort(key=lambda record: record[0])  # file order is log order, unless cut and joined
     return odometry, wire
 
 
@@ -100,6 +104,8 @@ def derive(wire: list[tuple[float, str, bytes]]) -> list[ReplayedExchange]:
     out: list[ReplayedExchange] = []
     for stamp, direction, data in wire:
         if direction == "tx":
+            if pending is not None:
+                out.append(ReplayedExchange(stamp, pending, None))
             pending = None
             if len(data) == FRAME_SIZE:
                 try:
@@ -123,7 +129,7 @@ def derive(wire: list[tuple[float, str, bytes]]) -> list[ReplayedExchange]:
 def check(path: Path) -> int:
     """The number of exchanges path replays; ReplayError if it cannot be replayed."""
     _odometry, wire = _read(path)
-    count = len(derive(wire))
+    count = sum(item.answer is not None for item in derive(wire))
     if not count:
         raise ReplayError("no request in it drew an answer")
     return count
@@ -139,11 +145,16 @@ class Observer(Protocol):
 class Player:
     """Plays exchanges to an observer on its own thread: play, pause, seek, speed."""
 
-    def __init__(self, path: Path, observer: Observer, *, speed: float = 1.0) -> None:
+    def __init__(self, path: Path, observer: Observer, *, speed: float = 1.0,
+                 tracker: ModeTracker | None = None,
+                 on_state: Callable[[], None] | None = None) -> None:
         self.path = path
+        self._tracker = tracker
+        """The replaying link's mode inference, fed like the live link feeds it."""
+        self._on_state = on_state
         self.recorded, wire = _read(path)
         self.items = derive(wire)
-        if not self.items:
+        if not any(item.answer is not None for item in self.items):
             raise ReplayError("no request in it drew an answer")
         self._observer = observer
         self._times = [item.stamp for item in self.items]
@@ -211,6 +222,12 @@ class Player:
 
     def _emit(self, item: ReplayedExchange) -> None:
         self._observer.on_exchange(item.request, item.answer, item.stamp)
+        tracker = self._tracker
+        if tracker is not None:
+            before = tracker.mode
+            tracker.observe(item.request.type, item.answer)
+            if tracker.mode is not before and self._on_state is not None:
+                self._on_state()
 
     def _run(self) -> None:
         with self._cond:

@@ -232,6 +232,7 @@ def test_replay_reproduces_the_recorded_odometry(recorded: dict[str, Any]) -> No
                  what="the replay to reach the end")
         status = client.get("/api/replay").json()
         assert status["recorded"] is not None and status["position"] > 0
+        assert client.get("/api/state").json()["mode"] == "run"  # inferred from the frames
         refused = [client.post("/api/mode", json={"mode": "run"}),
                    client.post("/api/velocity", json={"linear": 0.1, "angular": 0.0}),
                    client.put("/api/config/robot", json={}),
