@@ -52,7 +52,7 @@ def _cpu(seconds: float) -> float:
 
 def run(quick: bool = False) -> list[Row]:
     """Rows for bench/RESULTS.md; quick=True is a smoke run of a second or so per turn."""
-    seconds, count, rounds = (1.0, 6, 1) if quick else (8.0, 120, 2)
+    seconds, count, rounds = (1.0, 6, 1) if quick else (4.0, 60, 4)
     rate: dict[bool, list[float]] = {False: [], True: []}
     latency: dict[bool, list[float]] = {False: [], True: []}
     cpu: dict[bool, list[float]] = {False: [], True: []}
