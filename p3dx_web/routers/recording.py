@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, Response, StreamingResponse
 
 from ..schemas import Strict
 
@@ -53,11 +55,31 @@ async def recordings(request: Request) -> list[dict[str, Any]]:
 
 @router.get("/recordings/{name}", response_class=FileResponse,
             responses={404: {"description": "no such recording"}})
-async def download(name: str, request: Request) -> FileResponse:
-    """One recording's bytes (only names the recorder makes, only from its directory)."""
+async def download(name: str, request: Request) -> Response:
+    """One recording's bytes (only names the recorder makes, only from its directory); the
+    file being written comes as far as it is flushed (readable by a non-seeking reader)."""
     from ..recording.files import find
 
-    path = find(_service(request).directory, name)
+    service = _service(request)
+    path = find(service.directory, name)
     if path is None:
         raise HTTPException(404, f"no recording called {name!r}")
-    return FileResponse(path, media_type="application/octet-stream", filename=name)
+    recorder = service.recorder
+    if recorder is None or recorder.writer.path is None or recorder.writer.path.name != name:
+        return FileResponse(path, media_type="application/octet-stream", filename=name)
+    size = path.stat().st_size
+    headers = {"Content-Length": str(size),
+               "Content-Disposition": f'attachment; filename="{name}"'}
+    return StreamingResponse(_prefix(path, size), media_type="application/octet-stream",
+                             headers=headers)
+
+
+def _prefix(path: Path, size: int) -> Iterator[bytes]:
+    """The first size bytes of a file that is still growing."""
+    with path.open("rb") as stream:
+        while size > 0:
+            block = stream.read(min(size, 1 << 16))
+            if not block:
+                return
+            size -= len(block)
+            yield block

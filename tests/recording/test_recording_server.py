@@ -16,7 +16,8 @@ import pytest
 pytest.importorskip("mcap", reason="the record extra is not installed")
 
 from fastapi.testclient import TestClient
-from mcap.reader import make_reader
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
 from starlette.websockets import WebSocketDisconnect
 
 from emulator import Emulator, EmulatorConfig
@@ -60,6 +61,8 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any
             while time.monotonic() < deadline:
                 client.post("/api/velocity", json={"linear": 0.3, "angular": 0.5}, headers=AUTH)
                 time.sleep(0.1)
+            active = client.get("/api/recording").json()["file"]
+            growing = client.get(f"/api/recordings/{active}").content
             status = client.post("/api/recording", json={"active": False}, headers=AUTH).json()
             assert status["active"] is False
             finished(client)
@@ -72,6 +75,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any
                        for name in ("..%2F..%2Fetc%2Fpasswd", "p3dx-20990101T000000.000Z.mcap",
                                     "..", "%2Fetc%2Fpasswd")]
             yield {"item": item, "data": response.content, "rx": rx, "missing": missing,
+                   "growing": growing,
                    "path": directory / item["name"], "poll_hz": settings.poll_hz}
     finally:
         board.close()
@@ -93,6 +97,23 @@ def test_listing_and_download(recorded: dict[str, Any]) -> None:
     assert RECORD_SECONDS - 0.5 <= item["duration"] <= RECORD_SECONDS + 3.0
     assert abs(item["start"] - time.time()) < 600
     assert recorded["missing"] == [404, 404, 404, 404]
+
+
+def test_the_file_being_written_downloads_as_far_as_flushed(recorded: dict[str, Any]) -> None:
+    growing = recorded["growing"]
+    assert 0 < len(growing) < len(recorded["data"])
+    assert recorded["data"].startswith(growing)
+    topics = [channel.topic for channel, _ in _until_cut(growing)]
+    assert topics.count("/odometry") > 10
+
+
+def _until_cut(data: bytes) -> Iterator[tuple[Any, Any]]:
+    try:
+        for _s, channel, message in NonSeekingReader(io.BytesIO(data)).iter_messages(
+                log_time_order=False):
+            yield channel, message
+    except McapError:
+        return
 
 
 def test_channels_schemas_and_counts(recorded: dict[str, Any]) -> None:
