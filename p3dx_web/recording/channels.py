@@ -14,10 +14,13 @@ from typing import Any
 
 from foxglove import messages as fox
 
+from protocol import result_name
+
 from ..events import (
     CommandSent,
     ConfigAccepted,
     EstopChanged,
+    Exchange,
     LinkNotice,
     LinkStatus,
     ModeChanged,
@@ -26,7 +29,7 @@ from ..events import (
 )
 
 WIRE, ODOMETRY, POSE, TF, COMMAND, LOG = "/wire", "/odometry", "/pose", "/tf", "/command", "/log"
-COUNTERS, CONFIG, TRUTH = "/link/counters", "/config", "/truth"
+COUNTERS, CONFIG, TRUTH, EXCHANGE = "/link/counters", "/config", "/truth", "/exchange"
 LOG_NAME = "p3dx-web"
 
 _NUMBER = {"type": "number"}
@@ -39,6 +42,15 @@ JSON_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                        "ok": {"type": "boolean"},
                        "data": {"type": "string", "contentEncoding": "base16"}},
         "required": ["direction", "ok", "data"]}),
+    EXCHANGE: ("p3dx.Exchange", {
+        "type": "object",
+        "description": "The link's verdict on one request: answered in time or not, and the "
+                       "answer's result. The bytes are on /wire; this says which rx frame was "
+                       "the answer (a late one is drained and dropped), so a replay pairs them "
+                       "as the link did.",
+        "properties": {"request": {"type": "string"}, "answered": {"type": "boolean"},
+                       "result": {"type": ["string", "null"]}},
+        "required": ["request", "answered", "result"]}),
     ODOMETRY: ("p3dx.Odometry", {
         "type": "object",
         "description": "The API's odometry message exactly as /ws/odometry sends it.",
@@ -128,6 +140,13 @@ def _wire(e: WireFrame) -> Iterator[Record]:
     yield WIRE, e.stamp, json_bytes({"direction": e.direction, "ok": e.ok, "data": e.data.hex()})
 
 
+def _exchange(e: Exchange) -> Iterator[Record]:
+    answer = e.answer
+    yield EXCHANGE, e.stamp, json_bytes({
+        "request": e.request.type.name, "answered": answer is not None,
+        "result": result_name(int(answer.result)) if answer is not None else None})
+
+
 def _odometry(e: Odometry) -> Iterator[Record]:
     yield ODOMETRY, e.stamp, e.encoded.encode()
     pose = e.message.get("pose")
@@ -169,7 +188,8 @@ def _link(e: LinkStatus) -> Iterator[Record]:
 
 
 CONVERTERS: dict[type, Callable[[Any], Iterator[Record]]] = {
-    WireFrame: _wire, Odometry: _odometry, CommandSent: _command, ConfigAccepted: _config,
+    WireFrame: _wire, Exchange: _exchange, Odometry: _odometry, CommandSent: _command,
+    ConfigAccepted: _config,
     ModeChanged: _mode, EstopChanged: _estop, LinkNotice: _notice, LinkStatus: _link,
 }
 RECORDED_EVENTS: tuple[type, ...] = tuple(CONVERTERS)

@@ -24,6 +24,10 @@ FLUSH_PERIOD = 1.0
 """s between flushes: a SIGKILL loses at most this plus one chunk being built."""
 COUNTERS_PERIOD = 1.0
 TRUTH_PERIOD = 0.1
+BATCH_PERIOD = 0.05
+"""s between wake-ups: the thread drains its queue in batches, not once per event (at 50 Hz
+that is 20 wake-ups a second instead of about 250, each a context switch and a GIL hand-off
+landing right after the exchange that made the event)."""
 log = logging.getLogger(__name__)
 
 Counters = Callable[[], dict[str, Any]]
@@ -92,24 +96,27 @@ class Recorder:
         if self._on_stopped is not None:
             self._on_stopped(reason)
 
+    def _drain(self) -> None:
+        """Write every queued event. Between events the GIL goes to whoever waits for it:
+        a backlog would otherwise keep this thread running until CPython's switch interval
+        (5 ms by default) forces a switch, while the link thread waits with a command."""
+        while True:
+            try:
+                event = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            for record in records_of(event):
+                self.writer.write(record)
+            time.sleep(0)
+
     def _loop(self) -> None:
         now = time.time()
         next_flush = now + FLUSH_PERIOD
         next_counters = now
         next_truth = now
         while True:
-            try:
-                event = self._queue.get(timeout=0.05)
-            except queue.Empty:
-                if self._stopping.is_set():
-                    return
-            else:
-                for record in records_of(event):
-                    self.writer.write(record)
-                # A backlog would keep this thread running (a non-empty queue's get() keeps
-                # the GIL) until CPython's switch interval (5 ms by default) forces a switch,
-                # while the link thread waits with a command in hand: hand the GIL over.
-                time.sleep(0)
+            stopping = self._stopping.wait(BATCH_PERIOD)
+            self._drain()
             now = time.time()
             if self._counters is not None and now >= next_counters:
                 next_counters = now + COUNTERS_PERIOD
@@ -118,6 +125,8 @@ class Recorder:
             if self._truth is not None and now >= next_truth:
                 next_truth = now + TRUTH_PERIOD
                 self.writer.write(truth_record(now, *self._truth()))
+            if stopping:
+                return
             if now >= next_flush:
                 next_flush = now + FLUSH_PERIOD
                 self.writer.flush()

@@ -34,7 +34,7 @@ from protocol import (
 )
 
 from ..mode import ModeTracker
-from .channels import ODOMETRY, WIRE
+from .channels import EXCHANGE, ODOMETRY, WIRE
 
 
 class ReplayError(Exception):
@@ -68,7 +68,12 @@ def _check_ends(stream: IO[bytes]) -> None:
     stream.seek(0)
 
 
-def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], list[tuple[float, str, bytes]]]:
+Wire = list[tuple[float, str, bytes]]
+"""(stamp, "tx" | "rx" | "verdict", data): raw frames, and the link's verdicts as b"1"
+(answered) or b"0" (no answer in time), in file order (the link thread's order)."""
+
+
+def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], Wire]:
     """(recorded odometry, wire records) of a complete file; ReplayError otherwise."""
     try:
         with path.open("rb") as stream:
@@ -77,13 +82,17 @@ def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], list[tuple[fl
             summary = reader.get_summary()
             if summary is None:
                 raise ReplayError(f"it has no summary; {RECOVER}")
-            odometry, wire = [], []
+            odometry: list[tuple[float, dict[str, Any]]] = []
+            wire: Wire = []
             for _schema, channel, message in reader.iter_messages(
-                    topics=[WIRE, ODOMETRY], log_time_order=False):
+                    topics=[WIRE, EXCHANGE, ODOMETRY], log_time_order=False):
                 stamp = message.log_time / 1e9
                 if channel.topic == WIRE:
                     frame = json.loads(message.data)
                     wire.append((stamp, frame["direction"], bytes.fromhex(frame["data"])))
+                elif channel.topic == EXCHANGE:
+                    answered = json.loads(message.data)["answered"]
+                    wire.append((stamp, "verdict", b"1" if answered else b"0"))
                 else:
                     odometry.append((stamp, json.loads(message.data)))
     except OSError as exc:
@@ -91,38 +100,57 @@ def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], list[tuple[fl
     except (McapError, ValueError, KeyError, EOFError, AssertionError, struct.error) as exc:
         raise ReplayError(f"not a readable MCAP recording ({exc.__class__.__name__}: {exc})"
                           ) from exc
-    if not wire:
+    if not any(direction != "verdict" for _, direction, _ in wire):
         raise ReplayError("it holds no wire frames (/wire)")
-    wire.sort(key=lambda record: record[0])  # file order is log order, unless cut and joined
     return odometry, wire
 
 
-def derive(wire: list[tuple[float, str, bytes]]) -> list[ReplayedExchange]:
-    """Pair requests and answers from raw tx frames and rx chunks, in order."""
+def derive(wire: Wire) -> list[ReplayedExchange]:
+    """Pair requests and answers from raw tx frames and rx chunks, in order.
+
+    With the link's verdicts (`/exchange`) a request takes the last answer decoded before
+    its verdict, or none (a late answer was drained and dropped, a UART error re-sent);
+    without them (older files) the first answer after each request."""
+    verdicts = any(direction == "verdict" for _, direction, _ in wire)
     reader = FrameReader()
     pending: Request | None = None
+    answer: Response | None = None
     out: list[ReplayedExchange] = []
+    realigning = False
     for stamp, direction, data in wire:
-        if direction == "tx":
+        if direction == "rx" and realigning:  # the link reads and drops what a filler draws
+            realigning = False
+            reader.clear()
+            continue
+        if direction == "verdict":
             if pending is not None:
+                out.append(ReplayedExchange(stamp, pending, answer if data == b"1" else None))
+            pending = answer = None
+        elif direction == "tx":
+            if not verdicts and pending is not None:
                 out.append(ReplayedExchange(stamp, pending, None))
-            pending = None
-            if len(data) == FRAME_SIZE:
+                pending = None
+            realigning = len(data) != FRAME_SIZE  # a filler byte: the window realignment
+            if not realigning:
                 try:
                     message = decode(data, verify_crc=False)  # what we sent, CRC on or off
                 except ProtocolError:
                     continue
                 if not isinstance(message, Response):
-                    pending = message
-            continue
-        for message in reader.feed(data):
-            assert isinstance(message, Response)
-            if message.type is MessageType.None_ or \
-                    message.result == Result.Error_FaultPinTriggered:
-                continue  # unsolicited: not an answer
-            if pending is not None:
-                out.append(ReplayedExchange(stamp, pending, message))
-                pending = None
+                    pending, answer = message, None
+        else:
+            for message in reader.feed(data):
+                assert isinstance(message, Response)
+                if message.type is MessageType.None_ or \
+                        message.result == Result.Error_FaultPinTriggered:
+                    continue  # unsolicited: not an answer
+                if pending is None:
+                    continue
+                if verdicts:
+                    answer = message
+                else:
+                    out.append(ReplayedExchange(stamp, pending, message))
+                    pending = None
     return out
 
 

@@ -32,7 +32,7 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 RECORD_SECONDS = 3.0
 FOXGLOVE = {"/pose": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform",
             "/log": "foxglove.Log"}
-P3DX = {"/wire": "p3dx.WireFrame", "/odometry": "p3dx.Odometry", "/command": "p3dx.Command",
+P3DX = {"/wire": "p3dx.WireFrame", "/exchange": "p3dx.Exchange", "/odometry": "p3dx.Odometry", "/command": "p3dx.Command",
         "/link/counters": "p3dx.LinkCounters", "/config": "p3dx.Config",
         "/truth": "p3dx.GroundTruth"}
 
@@ -267,6 +267,8 @@ def test_replay_reproduces_the_recorded_odometry(recorded: dict[str, Any]) -> No
     replayed = [e.message for e in seen.events if isinstance(e, Odometry)]
     assert [_odometry_fields(m) for m in replayed] == [
         _odometry_fields(m) for m in recorded_odometry]
+    for again, original in zip(replayed, recorded_odometry, strict=True):
+        assert abs(again["stamp"] - original["stamp"]) < 1e-6  # the link's own stamp
 
 
 def _odometry_fields(message: dict[str, Any]) -> tuple[Any, ...]:
