@@ -32,7 +32,8 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 RECORD_SECONDS = 3.0
 FOXGLOVE = {"/pose": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform",
             "/log": "foxglove.Log"}
-P3DX = {"/wire": "p3dx.WireFrame", "/exchange": "p3dx.Exchange", "/odometry": "p3dx.Odometry", "/command": "p3dx.Command",
+P3DX = {"/wire": "p3dx.WireFrame", "/exchange": "p3dx.Exchange", "/odometry": "p3dx.Odometry",
+        "/command": "p3dx.Command",
         "/link/counters": "p3dx.LinkCounters", "/config": "p3dx.Config",
         "/truth": "p3dx.GroundTruth"}
 
