@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import bisect
 import json
+import struct
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import IO, Any, Protocol
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -31,7 +33,8 @@ from protocol import (
     decode,
 )
 
-from .channels import ODOMETRY, WIRE
+from ..mode import ModeTracker
+from .channels import EXCHANGE, ODOMETRY, WIRE
 
 
 class ReplayError(Exception):
@@ -44,62 +47,120 @@ class ReplayedExchange:
 
     stamp: float
     request: Request
-    answer: Response
+    answer: Response | None
+    """None: no answer came before the next request went out (a timeout)."""
 
 
-def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], list[tuple[float, str, bytes]]]:
+MAGIC = b"\x89MCAP0\r\n"
+RECOVER = "recover it with `python -m p3dx_web.recording.recover FILE NEW.mcap`"
+
+
+def _check_ends(stream: IO[bytes]) -> None:
+    """ReplayError unless the file starts and ends with MCAP's magic."""
+    if stream.read(len(MAGIC)) != MAGIC:
+        raise ReplayError("not an MCAP file (empty, or no MCAP magic at its start)")
+    stream.seek(0, 2)
+    if stream.tell() < 2 * len(MAGIC):
+        raise ReplayError(f"it is cut short (no MCAP footer: killed or disk full?); {RECOVER}")
+    stream.seek(-len(MAGIC), 2)
+    if stream.read(len(MAGIC)) != MAGIC:
+        raise ReplayError(f"it is cut short (no MCAP footer: killed or disk full?); {RECOVER}")
+    stream.seek(0)
+
+
+Wire = list[tuple[float, str, bytes]]
+"""(stamp, "tx" | "rx" | "verdict", data): raw frames, and the link's verdicts as b"1"
+(answered) or b"0" (no answer in time), in file order (the link thread's order)."""
+
+
+def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], Wire]:
     """(recorded odometry, wire records) of a complete file; ReplayError otherwise."""
     try:
         with path.open("rb") as stream:
+            _check_ends(stream)
             reader = make_reader(stream)
             summary = reader.get_summary()
             if summary is None:
-                raise ReplayError("it has no summary (truncated?); recover it with "
-                                  "`python -m p3dx_web.recording.recover FILE NEW`")
-            odometry, wire = [], []
+                raise ReplayError(f"it has no summary; {RECOVER}")
+            odometry: list[tuple[float, dict[str, Any]]] = []
+            wire: Wire = []
             for _schema, channel, message in reader.iter_messages(
-                    topics=[WIRE, ODOMETRY], log_time_order=False):
+                    topics=[WIRE, EXCHANGE, ODOMETRY], log_time_order=False):
                 stamp = message.log_time / 1e9
                 if channel.topic == WIRE:
                     frame = json.loads(message.data)
                     wire.append((stamp, frame["direction"], bytes.fromhex(frame["data"])))
+                elif channel.topic == EXCHANGE:
+                    answered = json.loads(message.data)["answered"]
+                    wire.append((stamp, "verdict", b"1" if answered else b"0"))
                 else:
                     odometry.append((stamp, json.loads(message.data)))
     except OSError as exc:
         raise ReplayError(exc.strerror or str(exc)) from exc
-    except (McapError, ValueError, KeyError, EOFError, AssertionError) as exc:
+    except (McapError, ValueError, KeyError, EOFError, AssertionError, struct.error) as exc:
         raise ReplayError(f"not a readable MCAP recording ({exc.__class__.__name__}: {exc})"
                           ) from exc
-    if not wire:
+    if not any(direction != "verdict" for _, direction, _ in wire):
         raise ReplayError("it holds no wire frames (/wire)")
     return odometry, wire
 
 
-def derive(wire: list[tuple[float, str, bytes]]) -> list[ReplayedExchange]:
-    """Pair requests and answers from raw tx frames and rx chunks, in order."""
+def derive(wire: Wire) -> list[ReplayedExchange]:
+    """Pair requests and answers from raw tx frames and rx chunks, in order.
+
+    With the link's verdicts (`/exchange`) a request takes the last answer decoded before
+    its verdict, or none (a late answer was drained and dropped, a UART error re-sent);
+    without them (older files) the first answer after each request."""
+    verdicts = any(direction == "verdict" for _, direction, _ in wire)
     reader = FrameReader()
     pending: Request | None = None
+    answer: Response | None = None
     out: list[ReplayedExchange] = []
+    realigning = False
     for stamp, direction, data in wire:
-        if direction == "tx":
-            pending = None
-            if len(data) == FRAME_SIZE:
+        if direction == "rx" and realigning:  # the link reads and drops what a filler draws
+            realigning = False
+            reader.clear()
+            continue
+        if direction == "verdict":
+            if pending is not None:
+                out.append(ReplayedExchange(stamp, pending, answer if data == b"1" else None))
+            pending = answer = None
+        elif direction == "tx":
+            if not verdicts and pending is not None:
+                out.append(ReplayedExchange(stamp, pending, None))
+                pending = None
+            realigning = len(data) != FRAME_SIZE  # a filler byte: the window realignment
+            if not realigning:
                 try:
                     message = decode(data, verify_crc=False)  # what we sent, CRC on or off
                 except ProtocolError:
                     continue
                 if not isinstance(message, Response):
-                    pending = message  # type: ignore[assignment]
-            continue
-        for message in reader.feed(data):
-            assert isinstance(message, Response)
-            if message.type is MessageType.None_ or \
-                    message.result == Result.Error_FaultPinTriggered:
-                continue  # unsolicited: not an answer
-            if pending is not None:
-                out.append(ReplayedExchange(stamp, pending, message))
-                pending = None
+                    pending, answer = message, None
+        else:
+            for message in reader.feed(data):
+                assert isinstance(message, Response)
+                if message.type is MessageType.None_ or \
+                        message.result == Result.Error_FaultPinTriggered:
+                    continue  # unsolicited: not an answer
+                if pending is None:
+                    continue
+                if verdicts:
+                    answer = message
+                else:
+                    out.append(ReplayedExchange(stamp, pending, message))
+                    pending = None
     return out
+
+
+def check(path: Path) -> int:
+    """The number of exchanges path replays; ReplayError if it cannot be replayed."""
+    _odometry, wire = _read(path)
+    count = sum(item.answer is not None for item in derive(wire))
+    if not count:
+        raise ReplayError("no request in it drew an answer")
+    return count
 
 
 class Observer(Protocol):
@@ -112,11 +173,16 @@ class Observer(Protocol):
 class Player:
     """Plays exchanges to an observer on its own thread: play, pause, seek, speed."""
 
-    def __init__(self, path: Path, observer: Observer, *, speed: float = 1.0) -> None:
+    def __init__(self, path: Path, observer: Observer, *, speed: float = 1.0,
+                 tracker: ModeTracker | None = None,
+                 on_state: Callable[[], None] | None = None) -> None:
         self.path = path
+        self._tracker = tracker
+        """The replaying link's mode inference, fed like the live link feeds it."""
+        self._on_state = on_state
         self.recorded, wire = _read(path)
         self.items = derive(wire)
-        if not self.items:
+        if not any(item.answer is not None for item in self.items):
             raise ReplayError("no request in it drew an answer")
         self._observer = observer
         self._times = [item.stamp for item in self.items]
@@ -184,6 +250,12 @@ class Player:
 
     def _emit(self, item: ReplayedExchange) -> None:
         self._observer.on_exchange(item.request, item.answer, item.stamp)
+        tracker = self._tracker
+        if tracker is not None:
+            before = tracker.mode
+            tracker.observe(item.request.type, item.answer)
+            if tracker.mode is not before and self._on_state is not None:
+                self._on_state()
 
     def _run(self) -> None:
         with self._cond:
