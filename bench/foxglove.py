@@ -80,7 +80,8 @@ def run(quick: bool = False) -> list[Row]:
             f"target ≥ 0.97; on {mean(True, 'p99'):.2f} ms, off {mean(False, 'p99'):.2f} ms "
             "(poll 50 Hz)"),
         Row("process CPU with one Foxglove client, on − off",
-            mean(True, "cpu") - mean(False, "cpu"), "cores", f"on {mean(True, 'cpu'):.3f}, off {mean(False, 'cpu'):.3f} (server, "
+            mean(True, "cpu") - mean(False, "cpu"), "cores",
+            f"on {mean(True, 'cpu'):.3f}, off {mean(False, 'cpu'):.3f} (server, "
             f"emulator and bench; the client is its own process); poll {FAST_POLL_HZ:g} Hz"),
         Row("Foxglove messages received per second by the client", mean(True, "messages"),
             "msg/s", "every channel subscribed"),
