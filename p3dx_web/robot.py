@@ -38,7 +38,7 @@ from protocol import (
 )
 
 from . import events
-from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
+from .command import FOXGLOVE, REST, TELEOP, CommandArbiter, SourceSpec, Twist
 from .events import EventBus
 from .firmware_guard import BoardHealth
 from .followups import MAY_DRIVE_IN_CONFIG
@@ -82,7 +82,8 @@ class RobotController:
         self._lock = threading.Lock()
         timeout = settings.command_timeout
         self.arbiter = CommandArbiter(
-            {TELEOP: SourceSpec(10, timeout), REST: SourceSpec(5, timeout)},
+            {TELEOP: SourceSpec(10, timeout), FOXGLOVE: SourceSpec(9, timeout),
+             REST: SourceSpec(5, timeout)},
             max_linear=settings.max_linear,
             max_angular=settings.max_angular,
             max_linear_accel=settings.max_linear_accel,

@@ -8,12 +8,11 @@ from fastapi import APIRouter
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from protocol import ModeChangeConfig, ModeChangeRun, Result
+from protocol import Result
 
+from .. import actions
 from ..command import REST
 from ..deps import AppSettings, Controller, ok_or_raise, result_body
-from ..firmware_guard import mode_change_refusal
-from ..robot import CommandRefused
 from ..schemas import (
     Command,
     EmergencyRequest,
@@ -40,15 +39,11 @@ async def set_mode(body: ModeRequest, controller: Controller,
     With the stock firmware (`--firmware stock`, the default) Run → Config is refused with
     409 before the wire: the board cannot leave Run without a reset (firmware.md, item 1).
     """
-    if controller.link.connected and controller.mode.value == body.mode:
+    answer = await actions.change_mode(controller, body.mode)
+    if answer is None:
         return ModeAnswer(result=Result.Ok.name, code=int(Result.Ok),
-                          note=f"already in {body.mode} mode; nothing sent")
-    if controller.link.connected:
-        refusal = mode_change_refusal(settings.firmware, body.mode, controller.mode)
-        if refusal is not None:
-            raise CommandRefused(refusal)
-    request = ModeChangeRun() if body.mode == "run" else ModeChangeConfig()
-    answer = ok_or_raise(await controller.request(request), controller.health.needs_reset)
+                          note=actions.already(body.mode))
+    answer = ok_or_raise(answer, controller.health.needs_reset)
     return ModeAnswer(**result_body(answer))  # type: ignore[arg-type]
 
 
