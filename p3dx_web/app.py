@@ -184,7 +184,9 @@ async def _start_replay(app: FastAPI, settings: Settings,
     link.connected = True  # the recording's link: the mode comes from its exchanges
     player = await asyncio.to_thread(Player, settings.replay, controller,
                                      speed=settings.replay_speed, tracker=link.tracker,
-                                     on_state=controller.on_state)
+                                     on_state=controller.on_state,
+                                     on_restart=controller.expect_first_status)
+    controller.on_state()
     app.state.replay = player
     player.begin()
     stack.callback(player.close)

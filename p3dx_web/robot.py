@@ -219,6 +219,11 @@ class RobotController:
         self.bus.publish(events.LinkNotice(stamp, {"kind": kind, "message": message,
                                                    "stamp": stamp}))
 
+    def expect_first_status(self, fresh: bool) -> None:
+        """Whether the next status is the first after a link-up (its delta_millis dropped);
+        a replay says so when it starts over."""
+        self._first_status = fresh
+
     async def power_cycle(self, power_cycle: Callable[[], object]) -> None:
         """Power-cycle the (emulated) board on the link thread; the link then re-learns it."""
         def action() -> None:

@@ -175,8 +175,12 @@ class Player:
 
     def __init__(self, path: Path, observer: Observer, *, speed: float = 1.0,
                  tracker: ModeTracker | None = None,
-                 on_state: Callable[[], None] | None = None) -> None:
+                 on_state: Callable[[], None] | None = None,
+                 on_restart: Callable[[bool], None] | None = None) -> None:
         self.path = path
+        self._on_restart = on_restart
+        """Told, before the first exchange is played again, whether the recording's first
+        status followed a link-up (its interval then counts from the board's reset)."""
         self._tracker = tracker
         """The replaying link's mode inference, fed like the live link feeds it."""
         self._on_state = on_state
@@ -273,5 +277,8 @@ class Player:
                 if delay > 0:
                     self._cond.wait(min(delay, 0.2))
                     continue
+                if self._index == 0 and self._on_restart is not None:
+                    first = self.recorded[0][1] if self.recorded else {}
+                    self._on_restart(first.get("delta_ms", 0) is None)
                 self._index += 1
                 self._emit(item)
