@@ -146,6 +146,7 @@ class TeleopHub:
             "driver": self.seat.driver, "you": client, "you_drive": self.seat.driver == client,
             "connected": controller.link.connected,
             "stalled": controller.link.stats.stalled,
+            "warnings": controller.warnings(),
         }
 
     def broadcast(self) -> None:

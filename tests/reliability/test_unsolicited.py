@@ -11,9 +11,10 @@ from collections.abc import Callable
 
 import pytest
 
-from emulator import Emulator
-from emulator.transport import EmulatorHandle
+from emulator import Emulator, EmulatorConfig
+from emulator.transport import serve_pty
 from protocol import MessageType, Result
+from tests.reliability.conftest import WATCHDOG_MS
 from tests.reliability.scenarios import logged, to_run, truth_mode
 from tests.web.conftest import running_client, server_settings, wait_for
 
@@ -32,13 +33,12 @@ def next_event(socket: object) -> dict[str, object]:
 
 
 @pytest.mark.parametrize("kind", sorted(TRIGGERS))
-def test_unsolicited_frame_is_an_event_not_the_next_answer(
-    pty_board: EmulatorHandle, kind: str
-) -> None:
-    board = pty_board
+def test_unsolicited_frame_is_an_event_not_the_next_answer(kind: str) -> None:
+    # A fixed firmware: the stock one never raises its fault pin (firmware.md item 9).
+    board = serve_pty(Emulator(EmulatorConfig(watchdog_ms=WATCHDOG_MS, firmware="fixed")))
     trigger, result = TRIGGERS[kind]
     settings = server_settings(board, transaction_timeout=1.0)  # the lock must not time out
-    with running_client(settings) as client, \
+    with board, running_client(settings) as client, \
             client.websocket_connect("ws://127.0.0.1:8000/ws/teleop") as teleop:
         to_run(client)
         controller, log = logged(client)
@@ -53,7 +53,8 @@ def test_unsolicited_frame_is_an_event_not_the_next_answer(
         event = next_event(teleop)
         state = client.get("/api/state").json()
         wait_for(lambda: board.emulator.setpoints == (0.0, 0.0), what="zero after the event")
-        config = client.post("/api/mode", json={"mode": "config"})
+        # A request with a result-only answer (Run → Config needs a reset on this firmware).
+        stop = client.post("/api/emergency", json={"active": True})
     assert (event["kind"], event["result"]) == (kind, result)
     assert state["link"]["events"][-1]["kind"] == kind
     counter = "faults" if kind == "fault_pin" else "uart_errors"
@@ -61,7 +62,7 @@ def test_unsolicited_frame_is_an_event_not_the_next_answer(
     # No answer the link took was the unsolicited frame, and the next request got its own.
     assert all(a.type is MessageType.Response for _, _, a in log.answers)
     assert all(a.result != Result[result] for _, _, a in log.answers)
-    assert config.status_code == 200 and config.json()["result"] == "Ok"
-    assert truth_mode(board) == "config"
+    assert stop.status_code == 200 and stop.json()["result"] == "Ok"
+    assert truth_mode(board) == "emergency"
     # The held command was dropped when the board stopped its motors: nothing resumed.
     assert controller.arbiter.active_source(time.monotonic()) is None

@@ -47,8 +47,9 @@ def board() -> Iterator[EmulatorHandle]:
 
 
 def server_settings(board: EmulatorHandle, **overrides: Any) -> Settings:
-    """Settings for a server on board's pty, with the demo profile and no viser."""
-    values: dict[str, Any] = {"serial": board.url, "viser": False, "profile": DEMO_PROFILE_PATH}
+    """Settings for a server on board's pty, with the demo profile, no viser, no Foxglove."""
+    values: dict[str, Any] = {"serial": board.url, "viser": False, "foxglove": False,
+                              "profile": DEMO_PROFILE_PATH}
     values.update(overrides)
     return Settings(**values)
 
@@ -58,8 +59,10 @@ def running_client(settings: Settings) -> Iterator[TestClient]:
     """The app with its lifespan running, once the link is up and the mode known."""
     with TestClient(create_app(settings), base_url=BASE_URL) as client:
         controller: RobotController = client.app.state.controller  # type: ignore[attr-defined]
-        wait_for(lambda: controller.link.ready and controller.mode.value != "unknown",
-                 what="link up and mode known")
+        wait_for(lambda: controller.link.ready and controller.mode.value != "unknown"
+                 and not (controller.mode.value == "config"
+                          and controller.link.followups.profile_pending),
+                 timeout=15.0, what="link up, mode known, the profile pushed if in Config")
         yield client
 
 
