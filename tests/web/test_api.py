@@ -181,8 +181,9 @@ def test_forward_grows_x_and_a_left_turn_is_ccw(client: TestClient) -> None:
     # last status; the reported speed is one control tick's, 0 on about a third of them)...
     assert turned["ticks"]["right"] > 0 > turned["ticks"]["left"]
     # ...but its own heading moves only above ~7.3 rad/s (0.005 rad per 1465 Hz tick, firmware.md
-    # item 3), so the reported theta stays put; the quaternion follows whatever it reports.
-    assert abs(turned["pose"]["theta"]) < 0.05
+    # item 3), so the board's theta stays put; the server's pose, from the ticks, turns.
+    assert abs(turned["firmware"]["theta"]) < 0.05
+    assert turned["pose"]["theta"] > 0.3
     q = turned["pose"]["orientation"]
     assert q["z"] == pytest.approx(math.sin(turned["pose"]["theta"] / 2))
     assert q["w"] == pytest.approx(math.cos(turned["pose"]["theta"] / 2))

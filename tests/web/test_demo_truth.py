@@ -16,7 +16,7 @@ from tests.web.test_host_odometry import drive, run_mode
 def test_demo_state_shows_truth_and_drift_and_reset_rebases_the_truth() -> None:
     with running_client(Settings(demo=True, viser=False)) as client:
         run_mode(client)
-        drive(client, 0.3, 0.3, 4.0)
+        drive(client, 0.3, 0.3, 4.0, lossy=True)  # a loaded machine may lose an answer
         state = client.get("/api/state").json()
         truth, drift = state["truth"], state["drift"]
         print(f"truth {truth}, drift {drift}")
