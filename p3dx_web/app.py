@@ -208,7 +208,7 @@ async def _start_replay(app: FastAPI, settings: Settings,
     player = await asyncio.to_thread(Player, settings.replay, controller,
                                      speed=settings.replay_speed, tracker=link.tracker,
                                      on_state=controller.on_state,
-                                     on_restart=controller.expect_first_status)
+                                     on_restart=controller.start_over)
     controller.on_state()
     app.state.replay = player
     player.begin()

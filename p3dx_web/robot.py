@@ -95,9 +95,7 @@ class RobotController:
         """The next status answer is the first since link-up (or a power cycle)."""
         self.wire_command = WireCommand()
         self.latest_odometry: dict[str, Any] | None = None
-        self.odometry = odometry or HostOdometry(
-            DEFAULT_ROBOT, control_hz=settings.control_hz,
-            repeated_counts=settings.counts_repeat)
+        self.odometry = odometry or self._fresh_odometry()
         """The host's pose estimate: the one pose every output shows (`odometry.py`)."""
         self.latch_source: str | None = None
         self._latches = 0
@@ -223,10 +221,18 @@ class RobotController:
         self.bus.publish(events.LinkNotice(stamp, {"kind": kind, "message": message,
                                                    "stamp": stamp}))
 
-    def expect_first_status(self, fresh: bool) -> None:
-        """Whether the next status is the first after a link-up (its delta_millis dropped);
-        a replay says so when it starts over."""
-        self._first_status = fresh
+    def _fresh_odometry(self) -> HostOdometry:
+        return HostOdometry(DEFAULT_ROBOT, control_hz=self.settings.control_hz,
+                            repeated_counts=self.settings.counts_repeat)
+
+    def start_over(self, after_link_up: bool) -> None:
+        """A replay plays from its start again: the power-up configuration, a fresh host
+        estimate, and whether its first status follows a link-up (delta_millis dropped)."""
+        self.config = AcceptedConfig()
+        self.odometry = self._fresh_odometry()
+        self._first_status = after_link_up
+        if after_link_up:
+            self.odometry.on_link_up()
 
     async def power_cycle(self, power_cycle: Callable[[], object]) -> None:
         """Power-cycle the (emulated) board on the link thread; the link then re-learns it."""
