@@ -14,9 +14,9 @@ from pathlib import Path
 
 from .common import Row
 
-BENCHMARKS = ["codec", "link", "latency", "fanout", "footprint", "emulator"]
+BENCHMARKS = ["codec", "link", "latency", "browser_latency", "fanout", "footprint", "emulator"]
 RESULTS = Path(__file__).with_name("RESULTS.md")
-TARGET = re.compile(r"target ≥ ([0-9.]+)")
+TARGET = re.compile(r"target ([≥≤]) ([0-9.]+)")
 
 
 def describe_machine() -> str:
@@ -61,15 +61,16 @@ def render(sections: dict[str, list[Row]], command: str, seconds: float,
 
 
 def targets(sections: dict[str, list[Row]]) -> list[str]:
-    """A "Targets" section: every row whose note reads "target ≥ X", met or missed."""
+    """A "Targets" section: every row whose note reads "target ≥ X" (or ≤ X), met or missed."""
     found = []
     for name, rows in sections.items():
         for row in rows:
             match = TARGET.search(row.note)
             if match:
-                goal = match.group(1)
-                met = "met" if row.value >= float(goal) else "**missed**"
-                found.append(f"| {name}: {row.name} | {row.value:.3f} | ≥ {goal} | {met} |")
+                sign, goal = match.groups()
+                ok = row.value >= float(goal) if sign == "≥" else row.value <= float(goal)
+                met = "met" if ok else "**missed**"
+                found.append(f"| {name}: {row.name} | {row.value:.3f} | {sign} {goal} | {met} |")
     if not found:
         return []
     return ["## Targets", "", "What limits a missed one: `bench/PROFILE.md` "

@@ -1,7 +1,11 @@
 // TeleopSender: the one code path from every input (keyboard, joystick, gamepad)
 // to velocity commands on /ws/teleop.
 
-/** Sends the combined input at a fixed rate while any input is held; zero once on release. */
+/**
+ * Sends every change of the combined input at once (press, change, release: the release is
+ * the stop and never waits), and while anything is held resends it every `periodMs` as the
+ * keep-alive the server's command timeout needs. Identical commands wait for the keep-alive.
+ */
 export class TeleopSender {
   /**
    * socket: a ReconnectingSocket on /ws/teleop; limits(): {linear, angular} maximum speeds
@@ -28,11 +32,24 @@ export class TeleopSender {
   setIntent(name, intent) {
     const input = this.inputs.get(name);
     if (!input) throw new Error(`unknown teleop source ${name}`);
-    const wasIdle = !this.anyHeld();
     input.intent = intent;
-    if (intent !== null && wasIdle) {
-      this.tick();
-      if (this.timer === null) this.timer = setInterval(() => this.tick(), this.periodMs);
+    this.update();
+  }
+
+  /** Send now if the combined command changed (or the last input let go); else nothing. */
+  update() {
+    if (!this.anyHeld()) {
+      if (this.sending || this.timer !== null) this.tick(); // the release: zero at once
+      return;
+    }
+    const command = this.command();
+    const last = this.lastSent;
+    if (this.sending && command.linear === last.linear && command.angular === last.angular) {
+      return; // unchanged: the keep-alive resends it
+    }
+    this.tick();
+    if (this.anyHeld() && this.timer === null) {
+      this.timer = setInterval(() => this.tick(), this.periodMs);
     }
   }
 
@@ -56,7 +73,7 @@ export class TeleopSender {
     return { linear: clamp(linear) * maxLinear, angular: clamp(angular) * maxAngular };
   }
 
-  /** One period: send the held command, or a single zero after the last release. */
+  /** Send the held command (a change, or the keep-alive), or a single zero after a release. */
   tick() {
     if (this.anyHeld()) {
       if (!this.canDrive() || !this.socket.isOpen) {

@@ -80,10 +80,15 @@ class Server:
 
 
 @contextlib.contextmanager
-def demo_server(*extra_args: str, token: str | None = None) -> Iterator[Server]:
-    """Run `p3dx_web.cli --demo` on free loopback ports for the block; then SIGINT it by PID."""
+def demo_server(*extra_args: str, token: str | None = None,
+                wiretap: Path | None = None) -> Iterator[Server]:
+    """Run `p3dx_web.cli --demo` on free loopback ports for the block; then SIGINT it by PID.
+
+    With wiretap, the server runs under `bench.wiretap` and stamps its serial writes there."""
     port, viser_port = free_port(), free_port()
     command = [sys.executable, "-c", "import sys; from p3dx_web.cli import main; sys.exit(main())"]
+    if wiretap is not None:
+        command = [sys.executable, "-m", "bench.wiretap", str(wiretap)]
     command += ["--demo", "--host", "127.0.0.1", "--port", str(port)]
     command += ["--viser-port", str(viser_port), *extra_args]
     with tempfile.TemporaryFile() as log:
