@@ -137,15 +137,16 @@ class Driver:
 
     def joystick(self) -> None:
         """Down at the centre, move up (move), move up-left (change), let go (release)."""
-        page = self.rig.page
-        box = page.get_by_test_id("joystick").bounding_box()
-        x, y, reach = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2, box["width"] / 4
-        page.mouse.move(x, y)
-        self.step(None, page.mouse.down, "pointerdown", STOPPED)
-        self.step("joystick move", lambda: page.mouse.move(x, y - reach), "pointermove", FORWARD)
-        self.step("joystick change", lambda: page.mouse.move(x - reach, y - reach),
+        rig = self.rig
+        x, y, reach = pad_geometry(rig)
+        rig.mouse("mouseMoved", x, y, False)
+        self.step(None, lambda: rig.mouse("mousePressed", x, y, True), "pointerdown", STOPPED)
+        self.step("joystick move", lambda: rig.mouse("mouseMoved", x, y - reach, True),
+                  "pointermove", FORWARD)
+        self.step("joystick change", lambda: rig.mouse("mouseMoved", x - reach, y - reach, True),
                   "pointermove", TURNING)
-        self.step("joystick release", page.mouse.up, "pointerup", STOPPED)
+        self.step("joystick release", lambda: rig.mouse("mouseReleased", x - reach, y - reach,
+                                                        True), "pointerup", STOPPED)
 
     def estop(self, http: httpx.Client) -> None:
         """The E-STOP button and Space, each released over REST before the next input."""
@@ -169,22 +170,26 @@ def release(http: httpx.Client, page: Any) -> None:
     page.evaluate("document.activeElement?.blur()")
 
 
+def pad_geometry(rig: BrowserRig) -> tuple[float, float, float]:
+    """The joystick's centre (x, y) and a quarter of its width, in page pixels."""
+    box = rig.page.get_by_test_id("joystick").bounding_box()
+    return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2, box["width"] / 4
+
+
 def drag_rate(rig: BrowserRig, moves: int) -> tuple[int, int, float]:
-    """A fast joystick drag of many moves: (pointermoves, teleop sends, drag seconds)."""
-    page = rig.page
-    box = page.get_by_test_id("joystick").bounding_box()
-    x, y, reach = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2, box["width"] / 3
-    page.mouse.move(x, y)
-    page.mouse.down()
+    """A joystick drag of many moves, back to back: (pointermoves, teleop sends, seconds)."""
+    x, y, reach = pad_geometry(rig)
+    rig.mouse("mouseMoved", x, y, False)
+    rig.mouse("mousePressed", x, y, True)
     rig.inputs()
     rig.sends()
     start = time.perf_counter()
     for k in range(moves):
-        page.mouse.move(x + reach * ((k % 10) / 5 - 1), y - reach)
+        rig.mouse("mouseMoved", x + reach * ((k % 10) / 5 - 1), y - reach, True)
     seconds = time.perf_counter() - start
     moved = sum(1 for e in rig.inputs() if e["type"] == "pointermove")
     sends = sum(1 for s in rig.sends() if s["cause"] == "pointermove")
-    page.mouse.up()
+    rig.mouse("mouseReleased", x, y - reach, True)
     time.sleep(0.1)
     return moved, sends, seconds
 
@@ -203,7 +208,7 @@ def measure(poll_hz: float, rounds: int, seed: int) -> tuple[Tally, list[Row]]:
     label = f"@ {poll_hz:g} Hz"
     rows = [
         Row(f"{label}: page clock − server clock", last.offset_ms, "ms",
-            f"±{last.uncertainty_ms:.2f}; {first.offset_ms:+.3f} at the start (drift over the run)"),
+            f"±{last.uncertainty_ms:.2f}; {first.offset_ms:+.3f} at the start (drift)"),
         Row(f"{label}: joystick drag, teleop sends per pointermove", sends / max(1, moved),
             "ratio", f"{moved} pointermoves from {20 if rounds < 10 else 200} mouse moves "
             f"in {seconds:.2f} s: {sends / seconds:.0f} sends/s"),

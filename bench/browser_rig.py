@@ -43,7 +43,8 @@ PROBE_SCRIPT = """
   window.WebSocket = class extends NativeWebSocket {
     send(data) {
       if (this.url.includes("/ws/teleop")) {
-        window.__sends.push({ stamp: clock(), text: String(data), cause: window.event?.type ?? "timer" });
+        const cause = window.event?.type ?? "timer";
+        window.__sends.push({ stamp: clock(), text: String(data), cause });
       }
       return super.send(data);
     }
@@ -100,6 +101,16 @@ class BrowserRig:
     tap: WireTap
     url: str
     demo: TappedDemo
+    cdp: Any
+
+    def mouse(self, kind: str, x: float, y: float, pressed: bool) -> None:
+        """A raw CDP mouse event ("mouseMoved", "mousePressed", "mouseReleased").
+
+        Not `page.mouse`: with the button down, Playwright first asks every frame whether a
+        drag started, and the scene's frame (busy with software WebGL) answers in 0.3–7 s."""
+        event = {"type": kind, "x": x, "y": y, "button": "left" if pressed or kind !=
+                 "mouseMoved" else "none", "buttons": 1 if pressed else 0, "clickCount": 1}
+        self.cdp.send("Input.dispatchMouseEvent", event)
 
     def inputs(self) -> list[dict[str, Any]]:
         """Input events the probe stamped since the last call."""
@@ -146,7 +157,8 @@ def browser_rig(poll_hz: float, scene: bool = True) -> Iterator[BrowserRig]:
                 enter_run(base)
                 page.get_by_test_id("mode-value").get_by_text("run").wait_for(timeout=20_000)
                 page.evaluate("document.activeElement?.blur()")  # keys go to the page
-                rig = BrowserRig(page, WireTap(tap_path), base, demo)
+                rig = BrowserRig(page, WireTap(tap_path), base, demo,
+                                 context.new_cdp_session(page))
                 rig.inputs()
                 rig.sends()
                 yield rig
