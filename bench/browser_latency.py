@@ -36,6 +36,8 @@ EXCHANGE_MS = 2 * 41 * 10 / 115200 * 1e3
 TARGET_RATIO = (EXCHANGE_MS + 5.0) / EXCHANGE_MS
 """The issue's target: p99 ≤ one exchange + 5 ms."""
 Match = Callable[[Message], bool]
+MOVES = ("pointerrawupdate", "pointermove")
+"""A joystick move is whichever of these the page sees first (rawupdate: not frame-aligned)."""
 
 
 def _velocity(test: Callable[[float, float], bool]) -> Match:
@@ -83,8 +85,10 @@ class Driver:
         tap.poll()
         mark = len(tap.frames)
         act()
-        entry = wait_for(lambda: next((e for e in reversed(self.rig.inputs()) if e["type"] == event
-                                       and (code is None or e["code"] == code)), None),
+        types = MOVES if event == "pointermove" else (event,)
+        entry = wait_for(lambda: min((e for e in self.rig.inputs() if e["type"] in types
+                                      and (code is None or e["code"] == code)),
+                                     key=lambda e: e["event"], default=None),
                          5.0, f"the page's {event} event")
         start = (entry["event"] - self.offset_ms) / 1e3
         try:
@@ -176,8 +180,8 @@ def pad_geometry(rig: BrowserRig) -> tuple[float, float, float]:
     return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2, box["width"] / 4
 
 
-def drag_rate(rig: BrowserRig, moves: int) -> tuple[int, int, float]:
-    """A joystick drag of many moves, back to back: (pointermoves, teleop sends, seconds)."""
+def drag_rate(rig: BrowserRig, moves: int) -> tuple[dict[str, int], int, float]:
+    """A joystick drag of many moves, back to back: (events by type, teleop sends, seconds)."""
     x, y, reach = pad_geometry(rig)
     rig.mouse("mouseMoved", x, y, False)
     rig.mouse("mousePressed", x, y, True)
@@ -187,11 +191,11 @@ def drag_rate(rig: BrowserRig, moves: int) -> tuple[int, int, float]:
     for k in range(moves):
         rig.mouse("mouseMoved", x + reach * ((k % 10) / 5 - 1), y - reach, True)
     seconds = time.perf_counter() - start
-    moved = sum(1 for e in rig.inputs() if e["type"] == "pointermove")
-    sends = sum(1 for s in rig.sends() if s["cause"] == "pointermove")
+    events = rig.inputs()
+    sends = sum(1 for s in rig.sends() if s["cause"] in MOVES)
     rig.mouse("mouseReleased", x, y - reach, True)
     time.sleep(0.1)
-    return moved, sends, seconds
+    return {kind: sum(1 for e in events if e["type"] == kind) for kind in MOVES}, sends, seconds
 
 
 def measure(poll_hz: float, rounds: int, seed: int) -> tuple[Tally, list[Row]]:
@@ -199,21 +203,28 @@ def measure(poll_hz: float, rounds: int, seed: int) -> tuple[Tally, list[Row]]:
     with browser_rig(poll_hz) as rig, httpx.Client(base_url=rig.url, timeout=10) as http:
         driver = Driver(rig, random.Random(seed))
         first = page_clock_offset(rig.page)
+        waited, cpu, began = rig.demo.runqueue_wait(), rig.demo.cpu_seconds(), time.perf_counter()
         for _ in range(rounds):
             driver.keyboard()
             driver.joystick()
             driver.estop(http)
+        elapsed = time.perf_counter() - began
+        waited, cpu = rig.demo.runqueue_wait() - waited, rig.demo.cpu_seconds() - cpu
         last = page_clock_offset(rig.page)
-        moved, sends, seconds = drag_rate(rig, 20 if rounds < 10 else 200)
+        drag_moves = 20 if rounds < 10 else 200
+        moved, sends, seconds = drag_rate(rig, drag_moves)
     label = f"@ {poll_hz:g} Hz"
     rows = [
         Row(f"{label}: page clock − server clock", last.offset_ms, "ms",
             f"±{last.uncertainty_ms:.2f}; {first.offset_ms:+.3f} at the start (drift)"),
-        Row(f"{label}: joystick drag, teleop sends per pointermove", sends / max(1, moved),
-            "ratio", f"{moved} pointermoves from {20 if rounds < 10 else 200} mouse moves "
-            f"in {seconds:.2f} s: {sends / seconds:.0f} sends/s"),
+        Row(f"{label}: joystick drag, teleop sends per mouse move", sends / drag_moves, "ratio",
+            f"{drag_moves} moves back to back in {seconds:.2f} s: {sends / seconds:.0f} sends/s; "
+            f"page events {moved}"),
         Row(f"{label}: inputs that never reached the wire", driver.tally.lost, "count",
             "should be 0"),
+        Row(f"{label}: server threads runnable but waiting for a CPU", waited / elapsed * 1e3,
+            "ms per s", f"/proc schedstat, all threads; the server itself used "
+            f"{cpu / elapsed:.2f} cores: other load on the machine delays it"),
     ]
     return driver.tally, rows
 

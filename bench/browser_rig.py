@@ -30,7 +30,8 @@ PROBE_SCRIPT = """
   const clock = () => performance.timeOrigin + performance.now();
   window.__inputs = [];
   window.__sends = [];
-  for (const type of ["keydown", "keyup", "pointerdown", "pointermove", "pointerup", "click"]) {
+  const types = ["keydown", "keyup", "pointerdown", "pointerrawupdate", "pointermove", "pointerup"];
+  for (const type of [...types, "click"]) {
     window.addEventListener(type, (event) => {
       window.__inputs.push({
         type, code: event.code ?? null, handler: clock(),
@@ -69,6 +70,17 @@ class TappedDemo(DemoProcess):
                 "--viser-port", str(free_port()), *extra]
         ChildProcess.__init__(self, args)
         self.url = ""
+
+
+    def runqueue_wait(self) -> float:
+        """Seconds the process's threads have spent runnable but waiting for a CPU, so far."""
+        total = 0
+        for stat in Path(f"/proc/{self.process.pid}/task").glob("*/schedstat"):
+            try:
+                total += int(stat.read_text().split()[1])
+            except (OSError, IndexError, ValueError):
+                continue  # a thread that just ended
+        return total / 1e9
 
 
 @dataclass

@@ -9,7 +9,10 @@ export class JoystickInput {
     this.pointerId = null;
     sender.addSource("joystick", () => this.release());
     pad.addEventListener("pointerdown", (event) => this.onDown(event));
-    pad.addEventListener("pointermove", (event) => this.onMove(event));
+    // Chromium's pointerrawupdate is the same move without waiting for the next animation
+    // frame (pointermove is aligned to frames: up to 16 ms later at 60 Hz).
+    const move = "onpointerrawupdate" in window ? "pointerrawupdate" : "pointermove";
+    pad.addEventListener(move, (event) => this.onMove(event));
     for (const type of ["pointerup", "pointercancel", "lostpointercapture"]) {
       pad.addEventListener(type, (event) => this.onUp(event));
     }
