@@ -23,7 +23,9 @@ PROFILE = Path(__file__).with_name("PROFILE.md")
 REPO_ROOT = Path(__file__).resolve().parent.parent
 WAITS = {"<built-in method time.sleep>", "<method 'acquire' of '_thread.lock' objects>"}
 """Sleeps and lock waits (link start-up, idle condition waits): not part of an exchange."""
-SYSCALLS = {"select": "<built-in method select.select>", "write": "<built-in method posix.write>",
+SYSCALLS = {"select": "<built-in method select.select>",
+            "poll (fastport)": "<method 'poll' of 'select.poll' objects>",
+            "write": "<built-in method posix.write>",
             "ioctl (in_waiting)": "<built-in method fcntl.ioctl>"}
 
 

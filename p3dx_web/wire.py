@@ -37,6 +37,8 @@ from protocol import (
     result_name,
 )
 
+from . import fastport
+
 FILLER = b"\x00"
 MAX_FILLERS = 41
 """A misaligned board needs at most 40 (protocol.md); the 41st covers a board that was aligned
@@ -117,7 +119,8 @@ class FramedPort:
 
     def __init__(self, port: serial.SerialBase, *, crc: bool, timeout: float,
                  stats: LinkStats, on_event: Callable[[Response], None] | None = None) -> None:
-        self.port = port
+        self.port = fastport.wrap(port)
+        """The port, under `fastport` on POSIX (same timeouts, fewer system calls)."""
         self._crc = crc
         self._timeout = timeout
         self.stats = stats
