@@ -5,7 +5,7 @@ app under uvicorn in a thread, the emulator behind `serve_pty` at 115200 baud in
 and the clients here. The start is taken twice: when the client sends (loopback), and when
 `TeleopHub.handle` (or `RobotController.emergency`) gets the message on the server (a thin
 wrapper set on the live instance). The end is when the link thread hands the frame to its
-serial port's `write` (the pyserial port the link opens is wrapped from outside). The board
+serial port's `write` (`FramedPort`'s port is wrapped from outside). The board
 side cannot give a first-byte time: with `baud` the transport feeds a window only once its
 last byte is due, 3.56 ms after the first.
 """
@@ -23,12 +23,12 @@ from contextlib import contextmanager
 from typing import Any
 
 import httpx
-import serial
 from websockets.sync.client import ClientConnection, connect
 
 from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
 from emulator.transport import serve_pty
 from p3dx_web.settings import Settings
+from p3dx_web.wire import FramedPort
 from protocol import FRAME_SIZE, MessageType, ProtocolError, decode
 
 from .common import Row, percentile
@@ -108,11 +108,11 @@ class Rig:
 def rig(poll_hz: float) -> Iterator[Rig]:
     """The live rig at poll_hz, in Run mode, its serial port's writes stamped."""
     written: list[tuple[float, Any]] = []
-    original = serial.serial_for_url
+    original = FramedPort.__init__
 
-    def stamped_for_url(*args: Any, **kwargs: Any) -> Any:
-        port = original(*args, **kwargs)
-        write = port.write
+    def stamped_init(self: FramedPort, port: Any, **kwargs: Any) -> None:
+        original(self, port, **kwargs)
+        write = self.port.write
 
         def stamped_write(data: bytes) -> Any:
             stamp = time.perf_counter()
@@ -121,10 +121,9 @@ def rig(poll_hz: float) -> Iterator[Rig]:
                     written.append((stamp, decode(data)))
             return write(data)
 
-        port.write = stamped_write
-        return port
+        self.port.write = stamped_write
 
-    serial.serial_for_url = stamped_for_url
+    FramedPort.__init__ = stamped_init  # type: ignore[method-assign]
     try:
         with serve_pty(Emulator(EmulatorConfig(watchdog_ms=600_000)), baud=115200) as handle:
             values: dict[str, Any] = {
@@ -140,7 +139,7 @@ def rig(poll_hz: float) -> Iterator[Rig]:
                 wait_for(lambda: controller.mode.value == "run", what="run mode")
                 yield Rig(written, url, app)
     finally:
-        serial.serial_for_url = original
+        FramedPort.__init__ = original  # type: ignore[method-assign]
 
 
 def command_latencies(r: Rig, count: int) -> tuple[list[float], list[float]]:
