@@ -26,7 +26,7 @@ def uvicorn_config(app: FastAPI, settings: Settings, **overrides: Any) -> uvicor
     options: dict[str, Any] = {
         "host": settings.host, "port": settings.port, "log_level": "warning", "lifespan": "on",
         "ws_max_size": WS_MAX_MESSAGE, "ws_ping_interval": WS_PING_INTERVAL,
-        "ws_ping_timeout": WS_PING_TIMEOUT,
+        "ws_ping_timeout": WS_PING_TIMEOUT, "ws_per_message_deflate": False,
     }
     options.update(overrides)
     return uvicorn.Config(app, **options)
