@@ -66,7 +66,7 @@ class Tally:
     """Samples per kind, and how many inputs never reached the wire."""
 
     samples: dict[str, list[Sample]] = field(default_factory=dict)
-    lost: int = 0
+    lost: list[str] = field(default_factory=list)
 
 
 class Driver:
@@ -94,7 +94,7 @@ class Driver:
         try:
             frame = wait_for(lambda: self._frame(mark, match), 5.0, f"{kind or event} frame")
         except RuntimeError:
-            self.tally.lost += 1
+            self.tally.lost.append(kind or event)
             return
         time.sleep(self.rng.uniform(0.03, 0.09))  # a random phase of the keep-alive
         if kind is None:
@@ -220,8 +220,8 @@ def measure(poll_hz: float, rounds: int, seed: int) -> tuple[Tally, list[Row]]:
         Row(f"{label}: joystick drag, teleop sends per mouse move", sends / drag_moves, "ratio",
             f"{drag_moves} moves back to back in {seconds:.2f} s: {sends / seconds:.0f} sends/s; "
             f"page events {moved}"),
-        Row(f"{label}: inputs that never reached the wire", driver.tally.lost, "count",
-            "should be 0"),
+        Row(f"{label}: inputs whose frame never came (5 s)", len(driver.tally.lost), "count",
+            "should be 0; " + (", ".join(driver.tally.lost) or "none")),
         Row(f"{label}: server threads runnable but waiting for a CPU", waited / elapsed * 1e3,
             "ms per s", f"/proc schedstat, all threads; the server itself used "
             f"{cpu / elapsed:.2f} cores: other load on the machine delays it"),
