@@ -1,4 +1,4 @@
-"""WebSockets: `/ws/odometry` (fan-out, bounded queue per client) and `/ws/teleop` (drive).
+"""WebSockets: `/ws/odometry` (fan-out, bounded feed per client) and `/ws/teleop` (drive).
 
 An odometry client that stops reading loses the oldest messages (its queue is bounded) and,
 once one send has been stuck for `SLOW_CLIENT_TIMEOUT` s, is dropped; nobody else waits for it.
@@ -15,6 +15,7 @@ import asyncio
 import contextlib
 import json
 import uuid
+from collections import deque
 from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
@@ -31,45 +32,94 @@ ODOMETRY_QUEUE_SIZE = 16
 MAX_TELEOP_MESSAGE = 1024
 SLOW_CLIENT_TIMEOUT = 5.0
 """s a single odometry send may stay blocked (the client stopped reading) before it is dropped."""
+WATCHDOG_PERIOD = 1.0
+"""s between checks for stuck odometry sends (so a stuck client goes within 5–6 s)."""
+
+
+class OdometryFeed:
+    """One client's bounded backlog of encoded messages (the oldest drops out when full).
+
+    The fan-out's per-client, per-message work is a deque append and, when the client's
+    sender is idle, one future set; the sender is the client's only task."""
+
+    __slots__ = ("backlog", "sender", "sending_since", "waiter")
+
+    def __init__(self) -> None:
+        self.backlog: deque[str] = deque(maxlen=ODOMETRY_QUEUE_SIZE)
+        self.waiter: asyncio.Future[None] | None = None
+        self.sending_since: float | None = None
+        """Loop time the send in progress started (None between sends): for the watchdog."""
+        self.sender: asyncio.Task[None] | None = None
+
+    def put(self, text: str) -> None:
+        """Add one message and wake the sender if it waits (loop thread only)."""
+        self.backlog.append(text)
+        waiter = self.waiter
+        if waiter is not None:
+            self.waiter = None
+            if not waiter.done():
+                waiter.set_result(None)
+
+    async def get(self) -> str:
+        """The oldest message, waiting for one if there is none."""
+        backlog = self.backlog
+        while not backlog:
+            self.waiter = asyncio.get_running_loop().create_future()
+            await self.waiter
+        return backlog.popleft()
 
 
 class OdometryFanout:
-    """A bus listener: each odometry message, encoded once, into every client's bounded queue."""
+    """A bus listener: each odometry message, encoded once, into every client's feed.
+
+    Instead of a timeout per send, one check per `WATCHDOG_PERIOD` drops a client whose send
+    has been stuck for `SLOW_CLIENT_TIMEOUT` s (its sender task is cancelled)."""
 
     accepts: tuple[type[events.Event], ...] = (events.Odometry,)
 
     def __init__(self) -> None:
-        self._queues: set[asyncio.Queue[str]] = set()
+        self._feeds: set[OdometryFeed] = set()
+        self._next_check = 0.0
 
     @property
     def clients(self) -> int:
         """How many odometry streams are being fed."""
-        return len(self._queues)
+        return len(self._feeds)
 
-    def subscribe(self) -> asyncio.Queue[str]:
-        """A bounded queue of encoded odometry messages (the oldest dropped when full)."""
-        queue: asyncio.Queue[str] = asyncio.Queue(ODOMETRY_QUEUE_SIZE)
-        self._queues.add(queue)
-        return queue
+    def subscribe(self) -> OdometryFeed:
+        """A new client's feed."""
+        feed = OdometryFeed()
+        self._feeds.add(feed)
+        return feed
 
-    def unsubscribe(self, queue: asyncio.Queue[str]) -> None:
-        """Stop feeding queue."""
-        self._queues.discard(queue)
+    def unsubscribe(self, feed: OdometryFeed) -> None:
+        """Stop feeding feed."""
+        self._feeds.discard(feed)
 
     def on_event(self, event: events.Event) -> None:
-        """Queue the message for every client (the oldest is dropped for a full queue)."""
+        """Put the message, encoded once, in every client's feed."""
         assert isinstance(event, events.Odometry)
-        if not self._queues:
+        feeds = self._feeds
+        if not feeds:
             return
         encoded = event.encoded
-        for queue in self._queues:
-            if queue.full():
-                queue.get_nowait()
-            queue.put_nowait(encoded)
+        for feed in feeds:
+            feed.put(encoded)
+        now = asyncio.get_running_loop().time()
+        if now >= self._next_check:
+            self._next_check = now + WATCHDOG_PERIOD
+            self.drop_stuck(now)
+
+    def drop_stuck(self, now: float) -> None:
+        """Cancel the sender of every client whose send has been stuck too long."""
+        for feed in self._feeds:
+            since = feed.sending_since
+            if since is not None and now - since > SLOW_CLIENT_TIMEOUT and feed.sender:
+                feed.sender.cancel()
 
     def stop(self) -> None:
         """Feed nobody any more."""
-        self._queues.clear()
+        self._feeds.clear()
 
 
 @router.websocket("/ws/odometry")
@@ -77,8 +127,8 @@ async def odometry_stream(websocket: WebSocket) -> None:
     """Push every new odometry message (with the commanded velocity) to this client."""
     fanout: OdometryFanout = websocket.app.state.odometry_fanout
     await websocket.accept()
-    queue = fanout.subscribe()
-    sender = asyncio.create_task(_send_odometry(websocket, queue))
+    feed = fanout.subscribe()
+    sender = feed.sender = asyncio.create_task(_send_odometry(websocket, feed))
     receiver: asyncio.Task[Any] | None = None
     try:
         while True:  # one task per message the client sends (rare), none per odometry message
@@ -89,16 +139,19 @@ async def odometry_stream(websocket: WebSocket) -> None:
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
-        fanout.unsubscribe(queue)
+        fanout.unsubscribe(feed)
         await _cancel(sender, receiver)
 
 
-async def _send_odometry(websocket: WebSocket, queue: asyncio.Queue[str]) -> None:
-    """Send queued messages; TimeoutError once one send stays stuck too long (dropped)."""
+async def _send_odometry(websocket: WebSocket, feed: OdometryFeed) -> None:
+    """Send the feed's messages; the fan-out's watchdog cancels a send stuck too long."""
+    loop = asyncio.get_running_loop()
+    send = websocket.send_text
     while True:
-        message = await queue.get()
-        async with asyncio.timeout(SLOW_CLIENT_TIMEOUT):
-            await websocket.send_text(message)
+        message = await feed.get()
+        feed.sending_since = loop.time()
+        await send(message)
+        feed.sending_since = None
 
 
 async def _cancel(*tasks: asyncio.Task[Any] | None) -> None:

@@ -1,0 +1,70 @@
+"""`OdometryFanout` on a real event loop: one encode shared, bounded feeds, stuck sends dropped."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+from p3dx_web import events
+from p3dx_web.ws import ODOMETRY_QUEUE_SIZE, SLOW_CLIENT_TIMEOUT, OdometryFanout
+
+
+def odometry(seq: int) -> events.Odometry:
+    """An odometry event carrying seq."""
+    return events.Odometry(stamp=float(seq), message={"seq": seq, "pose": {"x": 0.0}})
+
+
+def test_every_client_gets_the_same_encoded_text_and_a_full_feed_drops_the_oldest() -> None:
+    async def scenario() -> None:
+        fanout = OdometryFanout()
+        feeds = [fanout.subscribe() for _ in range(3)]
+        for seq in range(ODOMETRY_QUEUE_SIZE + 4):
+            fanout.on_event(odometry(seq))
+        first = feeds[0].backlog[0]
+        assert all(feed.backlog[0] is first for feed in feeds)  # encoded once, shared
+        for feed in feeds:
+            seqs = [json.loads(await feed.get())["seq"] for _ in range(ODOMETRY_QUEUE_SIZE)]
+            assert seqs == list(range(4, ODOMETRY_QUEUE_SIZE + 4))
+        fanout.unsubscribe(feeds[0])
+        assert fanout.clients == 2
+
+    asyncio.run(scenario())
+
+
+def test_a_waiting_sender_wakes_on_the_next_message() -> None:
+    async def scenario() -> None:
+        fanout = OdometryFanout()
+        feed = fanout.subscribe()
+        getter = asyncio.create_task(feed.get())
+        await asyncio.sleep(0)
+        assert not getter.done()
+        fanout.on_event(odometry(7))
+        assert json.loads(await asyncio.wait_for(getter, 5))["seq"] == 7
+
+    asyncio.run(scenario())
+
+
+def test_only_a_send_stuck_longer_than_the_timeout_is_cancelled() -> None:
+    async def scenario() -> None:
+        loop = asyncio.get_running_loop()
+        fanout = OdometryFanout()
+        stuck, busy = fanout.subscribe(), fanout.subscribe()
+        never: asyncio.Future[None] = loop.create_future()
+
+        async def send_that_never_ends() -> None:
+            await asyncio.shield(never)
+
+        stuck.sender = asyncio.create_task(send_that_never_ends())
+        busy.sender = asyncio.create_task(send_that_never_ends())
+        await asyncio.sleep(0)
+        now = loop.time()
+        stuck.sending_since = now - SLOW_CLIENT_TIMEOUT - 0.1
+        busy.sending_since = now - SLOW_CLIENT_TIMEOUT + 1.0
+        fanout.drop_stuck(now)
+        await asyncio.sleep(0)
+        assert stuck.sender.cancelled()
+        assert not busy.sender.done()
+        busy.sender.cancel()
+        never.cancel()
+
+    asyncio.run(scenario())
