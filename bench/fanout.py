@@ -14,12 +14,13 @@ import json
 import socket
 import time
 from dataclasses import dataclass, field
+from typing import Any
 from urllib.parse import urlsplit
 
 import httpx
 from websockets.asyncio.client import connect
 
-from .common import Row, percentile
+from .common import Row, per_call, percentile
 from .rig import DemoProcess, enter_run, wait_for
 
 
@@ -91,6 +92,21 @@ def _idle_cpu(demo: DemoProcess, seconds: float) -> float:
     return demo.cpu_seconds() - cpu0
 
 
+def encode_rows(message: dict[str, Any]) -> list[Row]:
+    """The one encode per message (shared by every client): json.dumps, and orjson if present."""
+    json_s = per_call(lambda: json.dumps(message), number=2000)
+    rows = [Row("odometry encode, json.dumps", json_s * 1e6, "µs",
+                f"once per message for all clients: {json_s * 50:.5f} cores at 50 Hz")]
+    try:
+        import orjson
+    except ImportError:
+        return rows
+    fast_s = per_call(lambda: orjson.dumps(message).decode(), number=2000)
+    rows.append(Row("odometry encode, orjson / json.dumps", fast_s / json_s, "ratio",
+                    f"{fast_s * 1e6:.2f} µs; saves {(json_s - fast_s) * 50:.5f} cores at 50 Hz"))
+    return rows
+
+
 def run(quick: bool = False) -> list[Row]:
     """Item 5 of the issue; quick=True records 0.5 s with 1 and 10 clients only."""
     seconds = 0.5 if quick else 5.0
@@ -116,6 +132,10 @@ def run(quick: bool = False) -> list[Row]:
                 Row(f"{n} clients: delivery delay p50", percentile(tally.delays, 50) * 1e3, "ms"),
                 Row(f"{n} clients: delivery delay p99", percentile(tally.delays, 99) * 1e3, "ms"),
             ]
+            if n == 100:
+                rows.append(Row("100 clients at 50 Hz: server CPU in all", cpu / seconds, "cores",
+                                "idle included; target ≤ 0.3"))
+        rows += encode_rows(httpx.get(base + "/api/odometry", timeout=5).json())
         before, _ = asyncio.run(measure(demo, 10, seconds))
         stalled = stalled_client(base)
         try:
