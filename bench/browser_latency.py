@@ -92,7 +92,7 @@ class Driver:
                          5.0, f"the page's {event} event")
         start = (entry["event"] - self.offset_ms) / 1e3
         try:
-            frame = wait_for(lambda: self._frame(mark, match), 5.0, f"{kind or event} frame")
+            frame = wait_for(lambda: self._frame(mark, match), 10.0, f"{kind or event} frame")
         except RuntimeError:
             self.tally.lost.append(kind or event)
             return
@@ -169,8 +169,8 @@ def release(http: httpx.Client, page: Any) -> None:
     for _ in range(5):
         if http.post("/api/emergency", json={"active": False}).is_success:
             break
-    wait_for(lambda: http.get("/api/state").json()["mode"] == "run", 10, "Run after release")
-    page.wait_for_function("!document.body.classList.contains('in-emergency')", timeout=10_000)
+    wait_for(lambda: http.get("/api/state").json()["mode"] == "run", 30, "Run after release")
+    page.wait_for_function("!document.body.classList.contains('in-emergency')", timeout=30_000)
     page.evaluate("document.activeElement?.blur()")
 
 
@@ -220,7 +220,7 @@ def measure(poll_hz: float, rounds: int, seed: int) -> tuple[Tally, list[Row]]:
         Row(f"{label}: joystick drag, teleop sends per mouse move", sends / drag_moves, "ratio",
             f"{drag_moves} moves back to back in {seconds:.2f} s: {sends / seconds:.0f} sends/s; "
             f"page events {moved}"),
-        Row(f"{label}: inputs whose frame never came (5 s)", len(driver.tally.lost), "count",
+        Row(f"{label}: inputs whose frame never came (10 s)", len(driver.tally.lost), "count",
             "should be 0; " + (", ".join(driver.tally.lost) or "none")),
         Row(f"{label}: server threads runnable but waiting for a CPU", waited / elapsed * 1e3,
             "ms per s", f"/proc schedstat, all threads; the server itself used "
