@@ -171,6 +171,8 @@ def release(http: httpx.Client, page: Any) -> None:
             break
     wait_for(lambda: http.get("/api/state").json()["mode"] == "run", 30, "Run after release")
     page.wait_for_function("!document.body.classList.contains('in-emergency')", timeout=30_000)
+    # The page drives only once it has seen Run again (the state message can come later).
+    page.get_by_test_id("mode-value").get_by_text("run", exact=True).wait_for(timeout=30_000)
     page.evaluate("document.activeElement?.blur()")
 
 
