@@ -200,6 +200,46 @@ def drag_rate(rig: BrowserRig, moves: int) -> tuple[dict[str, int], int, float]:
     return {kind: sum(1 for e in events if e["type"] == kind) for kind in MOVES}, sends, seconds
 
 
+BURST_SCRIPT = """
+async ([pointerId, count]) => {
+  // Joystick moves at 1 kHz (a fast mouse), as events of the kind the page listens to.
+  const pad = document.querySelector('[data-testid="joystick"]');
+  const rect = pad.getBoundingClientRect();
+  const type = "onpointerrawupdate" in window ? "pointerrawupdate" : "pointermove";
+  const channel = new MessageChannel();
+  const yieldNow = () => new Promise((resolve) => {
+    channel.port1.onmessage = () => resolve();
+    channel.port2.postMessage(0);
+  });
+  const before = window.__sends.length;
+  const start = performance.now();
+  for (let k = 0; k < count; k++) {
+    while (performance.now() < start + k) await yieldNow();
+    const x = rect.left + rect.width * (0.3 + 0.4 * ((k % 20) / 20));
+    pad.dispatchEvent(new PointerEvent(type, { pointerId, clientX: x, bubbles: true,
+      clientY: rect.top + rect.height * 0.3 }));
+  }
+  await new Promise((resolve) => setTimeout(resolve, 20));  // a trailing send may follow
+  const seconds = (performance.now() - start) / 1000;
+  return [window.__sends.length - before, seconds];
+}
+"""
+
+
+def burst_rate(rig: BrowserRig, moves: int) -> tuple[float, float]:
+    """Joystick moves at 1 kHz while held: (teleop sends per second, moves per second)."""
+    x, y, _ = pad_geometry(rig)
+    rig.mouse("mouseMoved", x, y, False)
+    rig.mouse("mousePressed", x, y, True)
+    down = wait_for(lambda: next((e for e in rig.inputs() if e["type"] == "pointerdown"), None),
+                    10.0, "pointerdown")
+    sends, seconds = rig.page.evaluate(BURST_SCRIPT, [down["pointerId"], moves])
+    rig.mouse("mouseReleased", x, y, True)
+    time.sleep(0.1)
+    rig.sends()
+    return sends / seconds, moves / seconds
+
+
 def measure(poll_hz: float, rounds: int, seed: int) -> tuple[Tally, list[Row]]:
     """rounds of every kind at poll_hz; extra rows (clock, drag)."""
     with browser_rig(poll_hz) as rig, httpx.Client(base_url=rig.url, timeout=10) as http:
@@ -215,6 +255,7 @@ def measure(poll_hz: float, rounds: int, seed: int) -> tuple[Tally, list[Row]]:
         last = page_clock_offset(rig.page)
         drag_moves = 20 if rounds < 10 else 200
         moved, sends, seconds = drag_rate(rig, drag_moves)
+        burst_sends, burst_moves = burst_rate(rig, 100 if rounds < 10 else 1000)
     label = f"@ {poll_hz:g} Hz"
     rows = [
         Row(f"{label}: page clock − server clock", last.offset_ms, "ms",
@@ -222,6 +263,9 @@ def measure(poll_hz: float, rounds: int, seed: int) -> tuple[Tally, list[Row]]:
         Row(f"{label}: joystick drag, teleop sends per mouse move", sends / drag_moves, "ratio",
             f"{drag_moves} moves back to back in {seconds:.2f} s: {sends / seconds:.0f} sends/s; "
             f"page events {moved}"),
+        Row(f"{label}: joystick moves at 1 kHz, teleop sends per second", burst_sends, "msg/s",
+            f"{burst_moves:.0f} moves/s dispatched in the page; at most 1 / 8 ms + the 25 Hz "
+            "keep-alive expected"),
         Row(f"{label}: inputs whose frame never came (10 s)", len(driver.tally.lost), "count",
             "should be 0; " + (", ".join(driver.tally.lost) or "none")),
         Row(f"{label}: server threads runnable but waiting for a CPU", waited / elapsed * 1e3,

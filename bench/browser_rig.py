@@ -34,7 +34,7 @@ PROBE_SCRIPT = """
   for (const type of [...types, "click"]) {
     window.addEventListener(type, (event) => {
       window.__inputs.push({
-        type, code: event.code ?? null, handler: clock(),
+        type, code: event.code ?? null, handler: clock(), pointerId: event.pointerId ?? null,
         event: performance.timeOrigin + event.timeStamp,
         target: event.target?.closest?.("[data-testid]")?.dataset.testid ?? null,
       });

@@ -11,14 +11,20 @@ export class TeleopSender {
    * socket: a ReconnectingSocket on /ws/teleop; limits(): {linear, angular} maximum speeds
    * (the speed-limit slider); canDrive(): whether this page may drive now.
    */
-  constructor(socket, { limits, canDrive, periodMs = 40, onSend = () => {} }) {
+  constructor(socket, { limits, canDrive, periodMs = 40, minGapMs = 8, onSend = () => {} }) {
     this.socket = socket;
     this.limits = limits;
     this.canDrive = canDrive;
     this.periodMs = periodMs;
+    // Changes closer together than this (a 1 kHz mouse dragging the joystick) are coalesced:
+    // the latest goes out minGapMs after the previous change, about one exchange on the line.
+    // A stop (zero, or the last release) never waits.
+    this.minGapMs = minGapMs;
     this.onSend = onSend;
     this.inputs = new Map();
     this.timer = null;
+    this.lastChangeAt = -Infinity;
+    this.trailing = null;
     this.sending = false;
     this.lastSent = { linear: 0, angular: 0 };
   }
@@ -47,6 +53,18 @@ export class TeleopSender {
     if (this.sending && command.linear === last.linear && command.angular === last.angular) {
       return; // unchanged: the keep-alive resends it
     }
+    const wait = this.lastChangeAt + this.minGapMs - performance.now();
+    const stopping = command.linear === 0 && command.angular === 0;
+    if (wait > 0 && this.sending && !stopping) {
+      if (this.trailing === null) {
+        this.trailing = setTimeout(() => {
+          this.trailing = null;
+          this.update();
+        }, wait);
+      }
+      return;
+    }
+    this.lastChangeAt = performance.now();
     this.tick();
     if (this.anyHeld() && this.timer === null) {
       this.timer = setInterval(() => this.tick(), this.periodMs);
@@ -100,6 +118,8 @@ export class TeleopSender {
       clearInterval(this.timer);
       this.timer = null;
     }
+    clearTimeout(this.trailing);
+    this.trailing = null;
     if (sendZero && this.socket.isOpen) this.send({ linear: 0, angular: 0 });
     this.sending = false;
   }
