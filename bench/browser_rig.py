@@ -160,8 +160,8 @@ def browser_rig(poll_hz: float, scene: bool = True) -> Iterator[BrowserRig]:
                 context.add_init_script(PROBE_SCRIPT)
                 page = context.new_page()
                 page.goto(base + "/")
-                page.get_by_test_id("driver-status").get_by_text("You are driving").wait_for(
-                    timeout=30_000)
+                page.locator('[data-testid="driver-status"][data-seat="yours"]').wait_for(
+                    timeout=30_000)  # this page drives
                 if scene:
                     frame = page.get_by_test_id("viser-frame").element_handle().content_frame()
                     frame.wait_for_selector("canvas", timeout=60_000)
