@@ -14,8 +14,8 @@ from pathlib import Path
 
 from .common import Row
 
-BENCHMARKS = ["codec", "link", "latency", "fanout", "footprint", "emulator", "recording",
-              "foxglove", "odometry"]
+BENCHMARKS = ["codec", "link", "latency", "browser_latency", "fanout", "footprint",
+              "emulator", "recording", "foxglove", "odometry"]
 RESULTS = Path(__file__).with_name("RESULTS.md")
 TARGET = re.compile(r"target ([≥≤]) ([0-9.]+)")
 
@@ -62,7 +62,7 @@ def render(sections: dict[str, list[Row]], command: str, seconds: float,
 
 
 def targets(sections: dict[str, list[Row]]) -> list[str]:
-    """A "Targets" section: every row whose note reads "target ≥ X" (or ≤), met or missed."""
+    """A "Targets" section: every row whose note reads "target ≥ X" (or ≤ X), met or missed."""
     found = []
     for name, rows in sections.items():
         for row in rows:

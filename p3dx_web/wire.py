@@ -42,6 +42,7 @@ from protocol import (
     result_name,
 )
 
+from . import fastport
 from .logs import RepeatLimiter
 
 log = logging.getLogger(__name__)
@@ -132,7 +133,8 @@ class FramedPort:
     def __init__(self, port: serial.SerialBase, *, crc: bool, timeout: float,
                  stats: LinkStats, on_event: Callable[[Response], None] | None = None,
                  tap: Callable[[str, bytes], None] | None = None) -> None:
-        self.port = port
+        self.port = fastport.wrap(port)
+        """The port, under `fastport` on POSIX (same timeouts, fewer system calls)."""
         self.tap = tap
         """Told every byte written ("tx") and read ("rx"), as it was (for a recorder)."""
         self._crc = crc
