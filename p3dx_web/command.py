@@ -17,6 +17,8 @@ import math
 from dataclasses import dataclass
 
 TELEOP = "teleop"
+MOTION = "motion"
+"""A motion the server runs itself (`motion_runner`): below teleop, above REST."""
 REST = "rest"
 
 
@@ -75,6 +77,7 @@ class CommandArbiter:
     ) -> None:
         self._sources = dict(sources)
         self._held: dict[str, _Held] = {}
+        self._last_command: dict[str, float] = {}
         self._max = Twist(max_linear, max_angular)
         self._accel = Twist(max_linear_accel, max_angular_accel)
         self._output = ZERO
@@ -101,7 +104,12 @@ class CommandArbiter:
             raise ValueError("velocity must be finite")
         twist = Twist(_clamp(linear, self._max.linear), _clamp(angular, self._max.angular))
         self._held[source] = _Held(twist, now)
+        self._last_command[source] = now
         return twist
+
+    def last_command_at(self, source: str) -> float | None:
+        """When source last commanded (kept through release, clear and latch), None if never."""
+        return self._last_command.get(source)
 
     def release(self, source: str) -> None:
         """Forget source's command at once (its client vanished or handed over)."""

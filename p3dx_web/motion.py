@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import Any, Protocol
 
@@ -20,8 +20,10 @@ from .command import ZERO, Twist
 
 NO_PROGRESS_TIMEOUT = 3.0
 """s without getting closer to the goal before a motion fails."""
-LATENCY = 0.08
+LATENCY = 0.1
 """s from a command to the robot moving at it (poll period, board PID): the brake leads by it."""
+MAX_LATENCY = 0.5
+"""s: the most a phase assumes after coming to rest off its goal again and again."""
 SETTLE_TIMEOUT = 1.0
 """s the robot may take to come to rest once within tolerance (it is done then anyway)."""
 
@@ -132,6 +134,11 @@ class Motion:
         self._last: float | None = None
 
     @property
+    def last_step(self) -> float | None:
+        """When the motion was last stepped."""
+        return self._last
+
+    @property
     def running(self) -> bool:
         """True until done, cancelled or failed."""
         return self.state is MotionState.RUNNING
@@ -171,13 +178,14 @@ class Motion:
 
 def linear_axis(limits: Limits) -> Axis:
     """Translation: zero within 2 mm, arrived at rest within 5 mm, 2 cm/s creep."""
-    return Axis(limits.linear, limits.linear_accel, tolerance=0.002, accept=0.005, creep=0.02)
+    return Axis(limits.linear, limits.linear_accel, tolerance=0.002, accept=0.005, creep=0.02,
+                latency=LATENCY)
 
 
 def angular_axis(limits: Limits) -> Axis:
     """Rotation: zero within 3 mrad, arrived at rest within 8 mrad (0.46°), 0.05 rad/s creep."""
     return Axis(limits.angular, limits.angular_accel, tolerance=0.003, accept=0.008,
-                creep=0.05)
+                creep=0.05, latency=LATENCY)
 
 
 @dataclass
@@ -229,12 +237,17 @@ class LineTracker:
     """rad/s per rad of heading error."""
     LATERAL_GAIN = 4.0
     """rad/s per m of lateral error (steering back onto the line)."""
+    INTEGRAL_GAIN = 2.0
+    """1/s on the steering error's integral: a robot pulling to one side still ends on the line."""
+    INTEGRAL_BOUND = 0.3
+    """rad/s: the most the integral may steer."""
 
     def __init__(self, origin: Pose, heading: float, length: float, limits: Limits) -> None:
         self.origin, self.heading, self.length = origin, heading, length
         self.axis = linear_axis(limits)
         self.max_angular = limits.angular
         self.linear = 0.0
+        self._integral = 0.0
 
     def stop(self) -> None:
         """Forget the speed last commanded (zero went out instead)."""
@@ -255,8 +268,11 @@ class LineTracker:
         lateral = (-(pose.x - self.origin.x) * math.sin(self.heading)
                    + (pose.y - self.origin.y) * math.cos(self.heading))
         direction = math.copysign(1.0, self.linear)
-        angular = (-self.HEADING_GAIN * (pose.theta - self.heading)
-                   - self.LATERAL_GAIN * lateral * direction)
+        steer = (self.HEADING_GAIN * (pose.theta - self.heading)
+                 + self.LATERAL_GAIN * lateral * direction)
+        bound = self.INTEGRAL_BOUND / self.INTEGRAL_GAIN
+        self._integral = max(-bound, min(bound, self._integral + steer * dt))
+        angular = -steer - self.INTEGRAL_GAIN * self._integral
         limit = self.max_angular * min(1.0, abs(self.linear) / 0.1)
         return Twist(self.linear, max(-limit, min(limit, angular)))
 
@@ -285,6 +301,8 @@ class Rotation:
 
 class Tracker(Protocol):
     """What a phase drives with: the signed amount left and the velocity toward it."""
+
+    axis: Axis
 
     def remaining(self, pose: Pose) -> float: ...
     def twist(self, pose: Pose, dt: float) -> Twist: ...
@@ -356,6 +374,9 @@ class PhasedMotion(Motion):
                 self._next_phase(pose, now)
                 return self._track(pose, now, 0.0) if self.running else ZERO
             self._settle.reset()
+            # it came to rest off the goal: the robot lags more than assumed, approach gentler
+            axis = phase.tracker.axis
+            phase.tracker.axis = replace(axis, latency=min(MAX_LATENCY, 2.0 * axis.latency))
         if phase.progress.stalled(abs(remaining), now):
             self.end(MotionState.FAILED, f"no progress for {NO_PROGRESS_TIMEOUT:g} s", now)
             return ZERO

@@ -41,6 +41,8 @@ LOOKAHEAD_MAX = 0.35
 SPIN_ABOVE = math.radians(60)
 """rad: a look-ahead point further off the nose than this: stop and turn in place."""
 SPIN_UNTIL = math.radians(10)
+SHARP_CORNER = math.radians(100)
+"""rad: a path turning more than this at a waypoint stops on it and turns in place."""
 FINAL_STRETCH = 0.15
 """m: this close to the end (by path length), track the last segment like a drive."""
 
@@ -151,6 +153,18 @@ class Pursuit:
         return Twist(self.linear, self.angular)
 
 
+def split_at_sharp_corners(points: list[tuple[float, float]]) -> list[Polyline]:
+    """The path as legs, split where it turns by more than SHARP_CORNER (stopped and spun)."""
+    legs, current = [], [points[0]]
+    for i in range(1, len(points)):
+        current.append(points[i])
+        if i < len(points) - 1 and Polyline(points[i - 1:i + 2]).corner_angle(1) > SHARP_CORNER:
+            legs.append(Polyline(current))
+            current = [points[i]]
+    legs.append(Polyline(current))
+    return legs
+
+
 class FollowPath(PhasedMotion):
     """Follow waypoints [(x, y), ...] in order from where the robot stands; stop on the last."""
 
@@ -160,11 +174,13 @@ class FollowPath(PhasedMotion):
         super().__init__(limits)
         self.waypoints = list(waypoints)
         self.path: Polyline | None = None
+        self.legs: list[Polyline] = []
         self.closest = [math.inf] * len(self.waypoints)
         """Closest the robot came to each waypoint so far (m)."""
-        self._pursuit: Pursuit | None = None
+        self._along, self._segment = 0.0, 0
+        """Where on the whole path the robot is (m along it, segment)."""
         self._spin: Progress | None = None
-        """Set while turning in place at a hairpin (its own progress watch)."""
+        """Set while turning in place off the path (its own progress watch)."""
 
     def _plan(self, pose: Pose) -> list[PhaseFactory]:
         points = [(pose.x, pose.y)]
@@ -173,40 +189,53 @@ class FollowPath(PhasedMotion):
                 points.append(point)
         if len(points) < 2:
             return []
-        self.path = path = Polyline(points)
-        pursuit = self._pursuit = Pursuit(path, self.limits)
+        self.path = Polyline(points)
+        self.legs = split_at_sharp_corners(points)
+        factories: list[PhaseFactory] = []
+        for number, leg in enumerate(self.legs):
+            factories += self._leg(leg, last=number == len(self.legs) - 1)
+        return factories
+
+    def _leg(self, leg: Polyline, last: bool) -> list[PhaseFactory]:
+        """Face the leg, pursue it, stop on its end (and settle there if it is the last)."""
+        pursuit = Pursuit(leg, self.limits)
 
         def face(at: Pose) -> Phase | None:
-            off = pursuit.bearing(at)
-            if abs(off) <= SPIN_ABOVE or path.length <= FINAL_STRETCH:
+            off = math.remainder(math.atan2(leg.points[1][1] - at.y, leg.points[1][0] - at.x)
+                                 - at.theta, math.tau)
+            if leg.length > FINAL_STRETCH:
+                off = pursuit.bearing(at)
+            if abs(off) <= SPIN_ABOVE:
                 return None
             return Phase(Rotation(at.theta + off, self.limits), SPIN_UNTIL, settle=False,
                          progress_step=0.01)
 
         def pursue(at: Pose) -> Phase | None:
-            if path.length <= FINAL_STRETCH:
+            if leg.length <= FINAL_STRETCH:
                 return None
             return Phase(pursuit, 0.0, settle=False, progress_step=0.005)
 
         def finish(at: Pose) -> Phase:
-            (ax, ay), (bx, by) = path.points[-2], path.points[-1]
+            (ax, ay), (bx, by) = leg.points[-2], leg.points[-1]
             heading = angle_to(at.theta, math.atan2(by - ay, bx - ax))
             ux, uy = math.cos(heading), math.sin(heading)
             along = (bx - at.x) * ux + (by - at.y) * uy
             start = Pose(bx - along * ux, by - along * uy, at.theta)
             line = LineTracker(start, heading, along, self.limits)
             line.linear = pursuit.linear
-            return Phase(line, line.axis.tolerance, settle=True, progress_step=0.005,
-                         accept=line.axis.accept)
+            return Phase(line, line.axis.tolerance if last else FINAL_STRETCH / 10,
+                         settle=last, progress_step=0.005, accept=line.axis.accept)
 
         return [face, pursue, finish]
 
     def _track(self, pose: Pose, now: float, dt: float) -> Twist:
         for i, (x, y) in enumerate(self.waypoints):
             self.closest[i] = min(self.closest[i], math.hypot(pose.x - x, pose.y - y))
-        pursuit = self._pursuit
+        if self.path is not None:
+            self._along, self._segment = self.path.project(pose.x, pose.y, self._segment)
         phase = self.phase
-        if pursuit is not None and phase is not None and phase.tracker is pursuit:
+        if phase is not None and isinstance(phase.tracker, Pursuit):
+            pursuit = phase.tracker
             pursuit.remaining(pose)  # where on the path the robot is now
             off = abs(pursuit.bearing(pose))
             if self._spin is None and off > SPIN_ABOVE:
@@ -234,12 +263,9 @@ class FollowPath(PhasedMotion):
         return linear_axis(self.limits).ideal_time(self.path.length if self.path else 0.0)
 
     def report(self) -> dict[str, Any]:
-        if self.path is None or self._pursuit is None or self.pose is None:
+        if self.path is None or self.pose is None:
             return {"progress": 0.0, "remaining_distance": None, "remaining_angle": 0.0}
-        left = self.path.length - self._pursuit.s
-        if self.phase is not None and self.phase.tracker is not self._pursuit:
-            left = math.hypot(self.path.points[-1][0] - self.pose.x,
-                              self.path.points[-1][1] - self.pose.y)
+        left = self.path.length - self._along
         done = 1.0 - left / self.path.length if self.path.length else 1.0
         return {"progress": max(0.0, min(1.0, done)), "remaining_distance": left,
                 "remaining_angle": 0.0, "closest": list(self.closest)}

@@ -35,7 +35,7 @@ from protocol import (
     yaw_quaternion,
 )
 
-from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
+from .command import MOTION, REST, TELEOP, CommandArbiter, SourceSpec, Twist
 from .link import LinkClosed, LinkEvent, RobotLink
 from .mode import RobotMode
 from .settings import Settings
@@ -76,7 +76,8 @@ class RobotController:
         self._lock = threading.Lock()
         timeout = settings.command_timeout
         self.arbiter = CommandArbiter(
-            {TELEOP: SourceSpec(10, timeout), REST: SourceSpec(5, timeout)},
+            {TELEOP: SourceSpec(10, timeout), MOTION: SourceSpec(7, timeout),
+             REST: SourceSpec(5, timeout)},
             max_linear=settings.max_linear,
             max_angular=settings.max_angular,
             max_linear_accel=settings.max_linear_accel,
@@ -85,6 +86,8 @@ class RobotController:
         self.config = AcceptedConfig()
         self.wire_command = WireCommand()
         self.latest_odometry: dict[str, Any] | None = None
+        self.motion: dict[str, Any] | None = None
+        """The current or last motion in short (`MotionRunner.summary`), on every odometry."""
         self.latch_source: str | None = None
         self._latches = 0
         """Counts latches, so a release racing a newer latch does not undo it."""
@@ -247,6 +250,7 @@ class RobotController:
         command = self.wire_command
         message["command"] = {"linear": command.linear, "angular": command.angular,
                               "source": command.source}
+        message["motion"] = self.motion
         self._loop.call_soon_threadsafe(self._publish, message)
 
     def _publish(self, message: dict[str, Any]) -> None:

@@ -7,9 +7,11 @@ positive, geometry must be positive (the firmware would answer 17/18/19/20 other
 
 from __future__ import annotations
 
+import itertools
+import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 from protocol import ConfigLed, ConfigPid, ConfigRobot, PidConstants
 
@@ -145,3 +147,91 @@ class VelocityAnswer(ResultBody):
 
     command: Command
     driving: bool = Field(description="false when a higher-priority source drives instead")
+
+
+MAX_DISTANCE = 100.0
+"""m: the longest drive, goto leg or path a motion accepts (a typo must not be a runaway)."""
+MAX_TURN = 20.0 * 3.141592653589793
+"""rad: ten whole turns."""
+MAX_WAYPOINTS = 1000
+Coordinate = Annotated[float, Field(ge=-MAX_DISTANCE, le=MAX_DISTANCE, allow_inf_nan=False,
+                                    description="m, odom frame")]
+Angle = Annotated[float, Field(ge=-MAX_TURN, le=MAX_TURN, allow_inf_nan=False,
+                               description="rad, CCW positive")]
+MotionSpeed = Annotated[float | None, Field(gt=0.0, le=5.2, allow_inf_nan=False)]
+
+
+class MotionBase(Strict):
+    """Optional speed limits for one motion, at most the server's (m/s, rad/s)."""
+
+    max_linear: MotionSpeed = None
+    max_angular: MotionSpeed = None
+
+
+class DriveMotion(MotionBase):
+    """Drive straight on by distance m (negative: backwards)."""
+
+    kind: Literal["drive"]
+    distance: Coordinate
+
+
+class TurnMotion(MotionBase):
+    """Turn in place by angle rad (CCW positive; 2π is a whole turn)."""
+
+    kind: Literal["turn"]
+    angle: Angle
+
+
+class GotoMotion(MotionBase):
+    """Go to (x, y) in the odom frame; then face theta if given."""
+
+    kind: Literal["goto"]
+    x: Coordinate
+    y: Coordinate
+    theta: Angle | None = None
+
+
+Waypoint = Annotated[list[Coordinate], Field(min_length=2, max_length=2, description="[x, y] m")]
+
+
+class PathMotion(MotionBase):
+    """Follow waypoints [[x, y], ...] in order (pure pursuit), stopping on the last."""
+
+    kind: Literal["path"]
+    waypoints: Annotated[list[Waypoint], Field(min_length=1, max_length=MAX_WAYPOINTS)]
+
+    @model_validator(mode="after")
+    def _not_too_long(self) -> PathMotion:
+        """A path longer than MAX_DISTANCE (between its waypoints) is refused."""
+        length = sum(math.dist(a, b) for a, b in itertools.pairwise(self.waypoints))
+        if length > MAX_DISTANCE:
+            raise ValueError(f"the path is {length:.1f} m long; at most {MAX_DISTANCE:g} m")
+        return self
+
+
+MotionRequest = Annotated[DriveMotion | TurnMotion | GotoMotion | PathMotion,
+                          Field(discriminator="kind")]
+
+
+class MotionStarted(BaseModel):
+    """A motion was started: its id, running."""
+
+    id: str
+    state: Literal["running"]
+
+
+class MotionStatus(BaseModel):
+    """The current or last motion."""
+
+    id: str
+    kind: Literal["drive", "turn", "goto", "path"]
+    state: Literal["running", "done", "cancelled", "failed"]
+    reason: str | None = Field(description="why it ended (None while running)")
+    started: float = Field(description="Unix time it was started")
+    elapsed: float | None = Field(description="s since its first step, or its duration")
+    ideal_time: float | None = Field(description="s the plan takes at the limits, rest to rest")
+    progress: float = Field(description="0..1")
+    remaining_distance: float | None = Field(description="m")
+    remaining_angle: float | None = Field(description="rad")
+    closest: list[float] | None = Field(None, description="path: closest approach to each "
+                                                          "waypoint so far (m)")

@@ -23,6 +23,8 @@ class Plant:
     lag: float = 0.05
     gain: float = 0.94
     delay_steps: int = 1
+    angular_bias: float = 0.0
+    """rad/s added to the turn rate while moving (one wheel a little slower)."""
     x: float = 0.0
     y: float = 0.0
     theta: float = 0.0
@@ -46,7 +48,7 @@ class Plant:
             mid = self.theta + self.angular * h / 2.0
             self.x += self.linear * h * math.cos(mid)
             self.y += self.linear * h * math.sin(mid)
-            self.theta += self.angular * h
+            self.theta += (self.angular + self.angular_bias * (abs(self.linear) > 1e-3)) * h
 
     @property
     def pose(self) -> Pose:

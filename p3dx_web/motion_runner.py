@@ -1,0 +1,225 @@
+"""`MotionRunner`: runs one motion at a time, next to the wire, on the host's pose estimate.
+
+A `Listener` of the event bus: each `Odometry` event steps the motion with the message's
+pose and commands its velocity through the arbiter as source `motion` (below teleop, above
+REST). Whatever makes driving unsafe ends it with the reason and zero goes out: teleop input
+(cancelled: a person took the stick), the e-stop (cancelled), a mode change, a link loss, a
+stalled link, or no odometry for `ODOMETRY_GAP` s (failed). State changes are announced as a
+`StateChanged` (the teleop hub tells its clients) and ride on every odometry message.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import logging
+import math
+import time
+import uuid
+from typing import Any
+
+from .command import MOTION, TELEOP
+from .events import EstopChanged, Event, LinkStatus, ModeChanged, Odometry, StateChanged
+from .link import LinkClosed
+from .mode import RobotMode
+from .motion import Motion, MotionState, Pose
+from .robot import CommandRefused, RobotController, consume
+
+log = logging.getLogger(__name__)
+ODOMETRY_GAP = 0.4
+"""s without a new pose before a running motion fails (the command times out at 0.5 s)."""
+WATCH_PERIOD = 0.05
+"""s between the runner's own checks while a motion runs (odometry may have stopped)."""
+
+
+class HeadingUnwrapper:
+    """Continuous heading from wrapped ones (used when the message has no unwrapped heading)."""
+
+    def __init__(self) -> None:
+        self._last: float | None = None
+
+    def __call__(self, theta: float) -> float:
+        if self._last is not None:
+            theta = self._last + math.remainder(theta - self._last, math.tau)
+        self._last = theta
+        return theta
+
+
+def pose_of(message: dict[str, Any], unwrap: HeadingUnwrapper) -> Pose:
+    """The pose an odometry message carries (its unwrapped heading if it has one)."""
+    pose = message["pose"]
+    theta = pose.get("theta_unwrapped")
+    theta = unwrap(pose["theta"]) if theta is None else unwrap(theta)
+    return Pose(float(pose["x"]), float(pose["y"]), theta)
+
+
+class MotionRunner:
+    """The current (or last) motion: started by the API, stepped by odometry, ended safely."""
+
+    accepts = (Odometry, StateChanged, ModeChanged, LinkStatus, EstopChanged)
+
+    def __init__(self, controller: RobotController) -> None:
+        self.controller = controller
+        self.motion: Motion | None = None
+        self.id: str | None = None
+        self.stamp = 0.0
+        """Wall-clock time the current motion was started."""
+        self._started = 0.0
+        """Monotonic time it was started (teleop commands after it cancel it)."""
+        self._last_pose = 0.0
+        self._last_stamp: float | None = None
+        """Stamp of the last odometry this motion was stepped with (gaps in it fail it)."""
+        self._unwrap = HeadingUnwrapper()
+        self._watch: asyncio.TimerHandle | None = None
+        self._ids = itertools.count(1)
+        self._session = uuid.uuid4().hex[:4]
+
+    # ---- the API's side ----
+
+    def start(self, motion: Motion) -> str:
+        """Run motion now (replacing a running one); its id. CommandRefused/LinkClosed if unsafe."""
+        self._refuse_if_unsafe()
+        previous = self.id
+        if self.motion is not None and self.motion.running:
+            self.motion.end(MotionState.CANCELLED, "replaced by a new motion")
+        self.motion = motion
+        self.id = f"{self._session}-{next(self._ids)}"
+        self.stamp = time.time()
+        self._started = self._last_pose = time.monotonic()
+        self._last_stamp = None
+        log.info("motion %s (%s) started%s", self.id, motion.kind,
+                 f", replacing {previous}" if previous else "")
+        self._arm_watch()
+        self._announce()
+        return self.id
+
+    def cancel(self, reason: str = "cancelled by the API") -> bool:
+        """Cancel the running motion (zero goes out at once); False if none was running."""
+        return self._end(MotionState.CANCELLED, reason)
+
+    def status(self) -> dict[str, Any] | None:
+        """The current or last motion as the API shows it; None if there has been none."""
+        motion = self.motion
+        if motion is None:
+            return None
+        elapsed = None
+        if motion.started is not None:
+            end = motion.ended if motion.ended is not None else motion.last_step
+            elapsed = None if end is None else max(0.0, end - motion.started)
+        return {"id": self.id, "kind": motion.kind, "state": motion.state.value,
+                "reason": motion.reason, "started": self.stamp, "elapsed": elapsed,
+                "ideal_time": motion.ideal_time() if motion.started is not None else None,
+                **motion.report()}
+
+    def summary(self) -> dict[str, Any] | None:
+        """The small form that rides on odometry and teleop state messages."""
+        motion = self.motion
+        if motion is None:
+            return None
+        return {"id": self.id, "kind": motion.kind, "state": motion.state.value,
+                "reason": motion.reason}
+
+    # ---- the bus's side ----
+
+    def on_event(self, event: Event) -> None:
+        """Step the motion on odometry; end it when the robot can no longer drive it."""
+        motion = self.motion
+        if motion is None or not motion.running:
+            return
+        if isinstance(event, EstopChanged) and event.latched:
+            self._end(MotionState.CANCELLED, "emergency stop")
+        elif isinstance(event, LinkStatus) and not event.connected:
+            self._end(MotionState.FAILED, f"link lost: {event.reason or 'disconnected'}")
+        elif isinstance(event, ModeChanged) and event.mode != RobotMode.RUN.value:
+            self._end(MotionState.FAILED, f"mode changed to {event.mode}")
+        elif self._check() and isinstance(event, Odometry):
+            self._step(event)
+
+    def stop(self) -> None:
+        """The server is stopping: end the motion (the link's close sends zero)."""
+        self._end(MotionState.CANCELLED, "server stopping")
+
+    # ---- internals ----
+
+    def _refuse_if_unsafe(self) -> None:
+        controller = self.controller
+        if controller.arbiter.latched:
+            raise CommandRefused("the emergency stop is latched; release it first")
+        if not controller.link.connected:
+            raise LinkClosed(f"serial link {controller.link.url} is down")
+        if controller.mode is not RobotMode.RUN:
+            raise CommandRefused(f"a motion needs Run mode; the robot is in "
+                                 f"{controller.mode.value}")
+
+    def _check(self) -> bool:
+        """End the running motion if driving is no longer safe; True if it may go on."""
+        controller = self.controller
+        reason: tuple[MotionState, str] | None = None
+        taken = controller.arbiter.last_command_at(TELEOP)
+        if controller.arbiter.latched:
+            reason = (MotionState.CANCELLED, "emergency stop")
+        elif taken is not None and taken > self._started:
+            reason = (MotionState.CANCELLED, "teleop input took over")
+        elif not controller.link.connected:
+            reason = (MotionState.FAILED, "link lost")
+        elif controller.mode is not RobotMode.RUN:
+            reason = (MotionState.FAILED, f"mode changed to {controller.mode.value}")
+        elif controller.link.stats.stalled:
+            reason = (MotionState.FAILED, "link stalled: the board stopped answering")
+        if reason is not None:
+            self._end(*reason)
+            return False
+        return True
+
+    def _step(self, event: Odometry) -> None:
+        motion = self.motion
+        assert motion is not None
+        self._last_pose = time.monotonic()
+        if self._last_stamp is not None and event.stamp - self._last_stamp > ODOMETRY_GAP:
+            self._end(MotionState.FAILED, f"odometry gap of {event.stamp - self._last_stamp:.2f} s")
+            return
+        self._last_stamp = event.stamp
+        twist = motion.step(pose_of(event.message, self._unwrap), event.stamp)
+        if not motion.running:
+            self._finish(motion)
+            return
+        try:
+            consume(self.controller.command(MOTION, twist.linear, twist.angular))
+        except (CommandRefused, LinkClosed) as exc:
+            self._end(MotionState.FAILED, str(exc))
+
+    def _end(self, state: MotionState, reason: str) -> bool:
+        motion = self.motion
+        if motion is None or not motion.running:
+            return False
+        motion.end(state, reason, time.time())
+        self._finish(motion)
+        return True
+
+    def _finish(self, motion: Motion) -> None:
+        """The motion ended: its command goes (zero out if nobody else drives); tell everyone."""
+        if self._watch is not None:
+            self._watch.cancel()
+            self._watch = None
+        self.controller.release(MOTION)
+        log.info("motion %s %s: %s", self.id, motion.state.value, motion.reason)
+        self._announce()
+
+    def _announce(self) -> None:
+        self.controller.motion = self.summary()
+        self.controller.state_changed()
+
+    def _arm_watch(self) -> None:
+        if self._watch is not None:
+            self._watch.cancel()
+        loop = asyncio.get_running_loop()
+        self._watch = loop.call_later(WATCH_PERIOD, self._on_watch)
+
+    def _on_watch(self) -> None:
+        self._watch = None
+        if self.motion is None or not self.motion.running or not self._check():
+            return
+        if time.monotonic() - self._last_pose > ODOMETRY_GAP:
+            self._end(MotionState.FAILED, f"no odometry for {ODOMETRY_GAP:g} s")
+            return
+        self._arm_watch()
