@@ -20,8 +20,10 @@ from .command import ZERO, Twist
 
 NO_PROGRESS_TIMEOUT = 3.0
 """s without getting closer to the goal before a motion fails."""
-LATENCY = 0.1
+LATENCY = 0.06
 """s from a command to the robot moving at it (poll period, board PID): the brake leads by it."""
+ANGULAR_LATENCY = 0.1
+"""s, the same for turning: its deceleration is three times higher, so the lag counts more."""
 MAX_LATENCY = 0.5
 """s: the most a phase assumes after coming to rest off its goal again and again."""
 SETTLE_TIMEOUT = 1.0
@@ -185,18 +187,18 @@ def linear_axis(limits: Limits) -> Axis:
 def angular_axis(limits: Limits) -> Axis:
     """Rotation: zero within 3 mrad, arrived at rest within 8 mrad (0.46°), 0.05 rad/s creep."""
     return Axis(limits.angular, limits.angular_accel, tolerance=0.003, accept=0.008,
-                creep=0.05, latency=LATENCY)
+                creep=0.05, latency=ANGULAR_LATENCY)
 
 
 @dataclass
 class Settle:
     """Within tolerance: command zero until the robot is at rest (or SETTLE_TIMEOUT)."""
 
-    REST_LINEAR = 0.003
+    REST_LINEAR = 0.01
     """m/s below which the robot counts as still."""
-    REST_ANGULAR = 0.01
+    REST_ANGULAR = 0.03
     """rad/s below which the robot counts as still."""
-    REST_FOR = 0.06
+    REST_FOR = 0.04
     """s the robot must stay still."""
 
     since: float | None = None

@@ -23,7 +23,7 @@ from .events import EstopChanged, Event, LinkStatus, ModeChanged, Odometry, Stat
 from .link import LinkClosed
 from .mode import RobotMode
 from .motion import Motion, MotionState, Pose
-from .robot import CommandRefused, RobotController, consume
+from .robot import CommandRefused, RobotController
 
 log = logging.getLogger(__name__)
 ODOMETRY_GAP = 0.4
@@ -183,8 +183,8 @@ class MotionRunner:
         if not motion.running:
             self._finish(motion)
             return
-        try:
-            consume(self.controller.command(MOTION, twist.linear, twist.angular))
+        try:  # the next poll sends it: one command per status answer, at the poll rate
+            self.controller.hold(MOTION, twist.linear, twist.angular)
         except (CommandRefused, LinkClosed) as exc:
             self._end(MotionState.FAILED, str(exc))
 

@@ -121,6 +121,13 @@ class RobotController:
 
     def command(self, source: str, linear: float, angular: float) -> asyncio.Future[Response]:
         """Record a command from source and push the arbiter's output to the wire now."""
+        now = self.hold(source, linear, angular)
+        with self._lock:
+            twist = self.arbiter.step(now)
+        return self._push(twist)
+
+    def hold(self, source: str, linear: float, angular: float) -> float:
+        """Record a command from source for the next poll to send (no extra frame); its time."""
         if self.arbiter.latched:
             raise CommandRefused("the emergency stop is latched; release it first")
         if not self.link.connected:
@@ -130,8 +137,7 @@ class RobotController:
         now = time.monotonic()
         with self._lock:
             self.arbiter.command(source, linear, angular, now)
-            twist = self.arbiter.step(now)
-        return self._push(twist)
+        return now
 
     def release(self, source: str) -> None:
         """Drop source's command at once (client gone); zero goes out if nothing else drives."""
