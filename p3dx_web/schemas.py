@@ -149,12 +149,23 @@ class VelocityAnswer(ResultBody):
     driving: bool = Field(description="false when a higher-priority source drives instead")
 
 
+Coordinate = Annotated[float, Field(ge=-1e6, le=1e6, allow_inf_nan=False)]
+
+
+class OdometryReset(Strict):
+    """The host pose to restart from (m, m, rad; the origin when left out)."""
+
+    x: Coordinate = 0.0
+    y: Coordinate = 0.0
+    theta: Coordinate = 0.0
+
+
 MAX_DISTANCE = 100.0
 """m: the longest drive, goto leg or path a motion accepts (a typo must not be a runaway)."""
 MAX_TURN = 20.0 * 3.141592653589793
 """rad: ten whole turns."""
 MAX_WAYPOINTS = 1000
-Coordinate = Annotated[float, Field(ge=-MAX_DISTANCE, le=MAX_DISTANCE, allow_inf_nan=False,
+MotionCoordinate = Annotated[float, Field(ge=-MAX_DISTANCE, le=MAX_DISTANCE, allow_inf_nan=False,
                                     description="m, odom frame")]
 Angle = Annotated[float, Field(ge=-MAX_TURN, le=MAX_TURN, allow_inf_nan=False,
                                description="rad, CCW positive")]
@@ -172,7 +183,7 @@ class DriveMotion(MotionBase):
     """Drive straight on by distance m (negative: backwards)."""
 
     kind: Literal["drive"]
-    distance: Coordinate
+    distance: MotionCoordinate
 
 
 class TurnMotion(MotionBase):
@@ -186,12 +197,13 @@ class GotoMotion(MotionBase):
     """Go to (x, y) in the odom frame; then face theta if given."""
 
     kind: Literal["goto"]
-    x: Coordinate
-    y: Coordinate
+    x: MotionCoordinate
+    y: MotionCoordinate
     theta: Angle | None = None
 
 
-Waypoint = Annotated[list[Coordinate], Field(min_length=2, max_length=2, description="[x, y] m")]
+Waypoint = Annotated[list[MotionCoordinate],
+                     Field(min_length=2, max_length=2, description="[x, y] m")]
 
 
 class PathMotion(MotionBase):
