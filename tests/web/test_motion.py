@@ -19,7 +19,9 @@ from fastapi.testclient import TestClient
 
 from emulator.transport import EmulatorHandle
 from p3dx_web import events
+from p3dx_web.odometry import repeats_counts
 from p3dx_web.schemas import MAX_DISTANCE
+from p3dx_web.settings import Settings
 from protocol import MessageType
 
 from .conftest import controller_of, running_client, sent, server_settings, wait_for
@@ -85,10 +87,18 @@ def pose(client: TestClient) -> tuple[float, float, float]:
     return p["x"], p["y"], p["theta"]
 
 
+def matched_settings(board: EmulatorHandle) -> Settings:
+    """Server settings telling the reckoner the board's control rate and counting, as the
+    demo does (a real robot's are the firmware's: the settings' defaults)."""
+    physics = board.emulator.config
+    return server_settings(board, control_hz=physics.control_hz,
+                           repeated_counts=repeats_counts(physics))
+
+
 @pytest.fixture
 def rig(board: EmulatorHandle) -> Iterator[tuple[TestClient, Recorder]]:
     """A server on the board in Run mode, with a recorder on its event bus."""
-    with running_client(server_settings(board)) as client:
+    with running_client(matched_settings(board)) as client:
         recorder = Recorder(board)
         controller_of(client).bus.add_listener(recorder)
         assert client.post("/api/mode", json={"mode": "run"}).status_code == 200
