@@ -262,6 +262,19 @@ class FollowPath(PhasedMotion):
         """Rest to rest over the path's length at the limits (corners not counted: a bound)."""
         return linear_axis(self.limits).ideal_time(self.path.length if self.path else 0.0)
 
+    def stop_and_turn_time(self, heading: float) -> float:
+        """The plan a robot without a path tracker runs: turn, drive each segment, stop, turn."""
+        if self.path is None:
+            return 0.0
+        drive, turn = linear_axis(self.limits), angular_axis(self.limits)
+        total = 0.0
+        for (ax, ay), (bx, by) in itertools.pairwise(self.path.points):
+            bearing = math.atan2(by - ay, bx - ax)
+            total += turn.ideal_time(math.remainder(bearing - heading, math.tau))
+            total += drive.ideal_time(math.hypot(bx - ax, by - ay))
+            heading = bearing
+        return total
+
     def report(self) -> dict[str, Any]:
         if self.path is None or self.pose is None:
             return {"progress": 0.0, "remaining_distance": None, "remaining_angle": 0.0}
