@@ -24,10 +24,14 @@ from .link import LinkClosed
 from .mode import RobotMode
 from .motion import Motion, MotionState, Pose
 from .robot import CommandRefused, RobotController
+from .settings import HARDWARE_MAX_ANGULAR, HARDWARE_MAX_LINEAR
 
 log = logging.getLogger(__name__)
-ODOMETRY_GAP = 0.4
-"""s without a new pose before a running motion fails (the command times out at 0.5 s)."""
+ODOMETRY_GAP = 0.5
+"""s without a new pose before a running motion fails (25 polls at 50 Hz; the arbiter drops
+the command after its own timeout anyway)."""
+JUMP_SLACK = 0.05
+"""m or rad a pose may move between two answers beyond what the robot's top speed allows."""
 WATCH_PERIOD = 0.05
 """s between the runner's own checks while a motion runs (odometry may have stopped)."""
 
@@ -69,6 +73,7 @@ class MotionRunner:
         self._last_pose = 0.0
         self._last_stamp: float | None = None
         """Stamp of the last odometry this motion was stepped with (gaps in it fail it)."""
+        self._last_seen: Pose | None = None
         self._unwrap = HeadingUnwrapper()
         self._watch: asyncio.TimerHandle | None = None
         self._ids = itertools.count(1)
@@ -86,7 +91,7 @@ class MotionRunner:
         self.id = f"{self._session}-{next(self._ids)}"
         self.stamp = time.time()
         self._started = self._last_pose = time.monotonic()
-        self._last_stamp = None
+        self._last_stamp = self._last_seen = None
         log.info("motion %s (%s) started%s", self.id, motion.kind,
                  f", replacing {previous}" if previous else "")
         self._arm_watch()
@@ -178,8 +183,14 @@ class MotionRunner:
         if self._last_stamp is not None and event.stamp - self._last_stamp > ODOMETRY_GAP:
             self._end(MotionState.FAILED, f"odometry gap of {event.stamp - self._last_stamp:.2f} s")
             return
-        self._last_stamp = event.stamp
-        twist = motion.step(pose_of(event.message, self._unwrap), event.stamp)
+        pose = pose_of(event.message, self._unwrap)
+        last = self._last_stamp
+        if self._last_seen is not None and last is not None and self._jumped(
+                self._last_seen, pose, event.stamp - last):
+            self._end(MotionState.FAILED, "the pose jumped (odometry reset?)")
+            return
+        self._last_stamp, self._last_seen = event.stamp, pose
+        twist = motion.step(pose, event.stamp)
         if not motion.running:
             self._finish(motion)
             return
@@ -187,6 +198,14 @@ class MotionRunner:
             self.controller.hold(MOTION, twist.linear, twist.angular)
         except (CommandRefused, LinkClosed) as exc:
             self._end(MotionState.FAILED, str(exc))
+
+    @staticmethod
+    def _jumped(before: Pose, after: Pose, dt: float) -> bool:
+        """A step no robot makes in dt (twice the Pioneer's top speeds, plus slack)."""
+        dt = max(0.0, dt)
+        return (math.hypot(after.x - before.x, after.y - before.y)
+                > 2 * HARDWARE_MAX_LINEAR * dt + JUMP_SLACK
+                or abs(after.theta - before.theta) > 2 * HARDWARE_MAX_ANGULAR * dt + JUMP_SLACK)
 
     def _end(self, state: MotionState, reason: str) -> bool:
         motion = self.motion

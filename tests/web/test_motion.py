@@ -336,3 +336,38 @@ def test_refused_outside_run(board: EmulatorHandle) -> None:
         # the link-up sequence's zero (a mode probe) is all that went out
         assert all((m.linear, m.angular) == (0.0, 0.0)
                    for m in sent(board, MessageType.Run_SetVelocity))
+
+
+def test_an_odometry_reset_under_a_motion_fails_it(rig: tuple[TestClient, Recorder]) -> None:
+    client, _ = rig
+    start(client, {"kind": "drive", "distance": 3.0})
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way")
+    assert client.post("/api/odometry/reset", json={"x": 5.0, "y": 0.0, "theta": 0.0}).is_success
+    status = finish(client, timeout=5)
+    assert (status["state"], status["reason"]) == ("failed", "the pose jumped (odometry reset?)")
+
+
+def test_a_silent_board_fails_it(rig: tuple[TestClient, Recorder], board: EmulatorHandle) -> None:
+    """Every byte lost both ways: no odometry, then a stalled link; it fails, it does not wait."""
+    client, _ = rig
+    start(client, {"kind": "drive", "distance": 3.0})
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.05, what="under way")
+    board.set_faults(drop_rate=1.0)
+    try:
+        status = finish(client, timeout=5)
+    finally:
+        board.set_faults(drop_rate=0.0)
+    assert status["state"] == "failed"
+    assert any(w in status["reason"] for w in ("odometry", "stalled", "link")), status
+
+
+def test_motors_off_fails_it_for_no_progress(rig: tuple[TestClient, Recorder],
+                                             board: EmulatorHandle) -> None:
+    """The board's motors button cuts the motors: the motion gives up instead of pushing on."""
+    client, _ = rig
+    with board.lock:
+        board.emulator.press_motors_button()
+    start(client, {"kind": "drive", "distance": 1.0})
+    status = finish(client, timeout=10)
+    assert (status["state"], status["reason"]) == ("failed", "no progress for 3 s")
+    assert status["elapsed"] == pytest.approx(3.0, abs=1.0)
