@@ -121,8 +121,9 @@ class MotionRunner:
         motion = self.motion
         if motion is None:
             return None
+        progress = motion.report()["progress"] if motion.started is not None else 0.0
         return {"id": self.id, "kind": motion.kind, "state": motion.state.value,
-                "reason": motion.reason}
+                "reason": motion.reason, "progress": progress}
 
     # ---- the bus's side ----
 
@@ -194,6 +195,7 @@ class MotionRunner:
         if not motion.running:
             self._finish(motion)
             return
+        self.controller.motion = self.summary()  # progress rides on the next odometry
         try:  # the next poll sends it: one command per status answer, at the poll rate
             self.controller.hold(MOTION, twist.linear, twist.angular)
         except (CommandRefused, LinkClosed) as exc:

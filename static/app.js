@@ -5,6 +5,7 @@ import { setupConfigForms } from "./config.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
 import { KeyboardInput } from "./keyboard.js";
+import { MotionPanel } from "./motion.js";
 import { TeleopSender } from "./teleop.js";
 import { TelemetryView } from "./telemetry.js";
 
@@ -89,6 +90,7 @@ function onTeleopMessage(message) {
     state.you = message.you ?? null;
     state.youDrive = Boolean(message.you_drive);
     state.robotConnected = Boolean(message.connected);
+    motionPanel.update(message.motion);
     if (!canDrive()) sender.stop({ sendZero: false });
     render();
   } else if (message.type === "error") {
@@ -161,6 +163,7 @@ async function pollState() {
 }
 
 const telemetry = new TelemetryView($);
+const motionPanel = new MotionPanel($, callApi);
 
 new ReconnectingSocket("/ws/odometry", {
   onOpen: () => {
@@ -171,12 +174,16 @@ new ReconnectingSocket("/ws/odometry", {
     state.odometryOpen = false;
     render();
   },
-  onMessage: (odometry) => telemetry.push(odometry),
+  onMessage: (odometry) => {
+    telemetry.push(odometry);
+    motionPanel.update(odometry.motion);
+  },
 });
 
 /** Redraw the plots and odometry readouts at most ~20 times a second. */
 function animate() {
   telemetry.draw();
+  motionPanel.draw();
   setTimeout(() => requestAnimationFrame(animate), 50);
 }
 

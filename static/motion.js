@@ -1,0 +1,49 @@
+// The motion panel: the motion the server runs (POST /api/motion), its progress, and Cancel.
+// Fed the `motion` summary every odometry message carries; Cancel is DELETE /api/motion.
+
+const SHOW_ENDED_MS = 8000;
+const STATE_TEXT = { running: "running", done: "done", cancelled: "cancelled", failed: "failed" };
+
+/** Shows the current motion (or the last one for a few seconds after it ended). */
+export class MotionPanel {
+  /** find(testid) returns the element with that data-testid; callApi(method, path) → result. */
+  constructor(find, callApi) {
+    this.find = find;
+    this.callApi = callApi;
+    this.summary = null;
+    this.endedAt = null;
+    find("motion-cancel").addEventListener("click", () => this.cancel());
+  }
+
+  /** Take a `motion` summary (from odometry or teleop state; null: none has been started). */
+  update(summary) {
+    if (!summary) return;
+    const changed = summary.id !== this.summary?.id || summary.state !== this.summary?.state;
+    if (changed && summary.state !== "running") this.endedAt = Date.now();
+    this.summary = summary;
+  }
+
+  /** Redraw (called at the page's drawing rate). */
+  draw() {
+    const panel = this.find("motion-panel");
+    const summary = this.summary;
+    const running = summary?.state === "running";
+    const recent = this.endedAt !== null && Date.now() - this.endedAt < SHOW_ENDED_MS;
+    panel.hidden = !summary || !(running || recent);
+    if (panel.hidden) return;
+    panel.dataset.state = summary.state;
+    this.find("motion-kind").textContent = summary.kind;
+    this.find("motion-state").textContent = STATE_TEXT[summary.state] ?? summary.state;
+    const progress = Number(summary.progress ?? 0);
+    this.find("motion-progress").value = Number.isFinite(progress) ? progress : 0;
+    this.find("motion-reason").textContent = summary.reason ?? "";
+    this.find("motion-cancel").hidden = !running;
+  }
+
+  /** Cancel the running motion; the server sends zero at once. */
+  async cancel() {
+    const result = await this.callApi("DELETE", "/api/motion");
+    if (result.ok && result.body) this.update(result.body);
+    this.draw();
+  }
+}
