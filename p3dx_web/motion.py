@@ -20,7 +20,7 @@ from .command import ZERO, Twist
 
 NO_PROGRESS_TIMEOUT = 3.0
 """s without getting closer to the goal before a motion fails."""
-LATENCY = 0.06
+LATENCY = 0.12
 """s from a command to the robot moving at it (poll period, board PID): the brake leads by it."""
 ANGULAR_LATENCY = 0.1
 """s, the same for turning: its deceleration is three times higher, so the lag counts more."""

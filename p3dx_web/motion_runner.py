@@ -185,10 +185,12 @@ class MotionRunner:
             self._end(MotionState.FAILED, f"odometry gap of {event.stamp - self._last_stamp:.2f} s")
             return
         pose = pose_of(event.message, self._unwrap)
-        last = self._last_stamp
-        if self._last_seen is not None and last is not None and self._jumped(
-                self._last_seen, pose, event.stamp - last):
-            self._end(MotionState.FAILED, "the pose jumped (odometry reset?)")
+        last, seen = self._last_stamp, self._last_seen
+        if seen is not None and last is not None and self._jumped(seen, pose, event.stamp - last):
+            self._end(MotionState.FAILED, (
+                f"the pose jumped {math.hypot(pose.x - seen.x, pose.y - seen.y):.3f} m, "
+                f"{pose.theta - seen.theta:+.3f} rad in {event.stamp - last:.3f} s "
+                "(odometry reset?)"))
             return
         self._last_stamp, self._last_seen = event.stamp, pose
         twist = motion.step(pose, event.stamp)
