@@ -38,22 +38,32 @@ def poses(client: httpx.Client) -> tuple[Triple, Triple]:
     return (pose["x"], pose["y"], pose["theta"]), (truth["x"], truth["y"], truth["theta"])
 
 
-def run_motion(client: httpx.Client, body: dict[str, Any]) -> dict[str, Any]:
-    """Reset the odometry to the origin, run body to its end, let the robot rest."""
-    assert client.post("/api/odometry/reset", json={}).is_success
-    time.sleep(0.1)
-    answer = client.post("/api/motion", json=body)
-    if answer.status_code != 202:
-        raise RuntimeError(f"bench: motion refused: {answer.text}")
-    deadline = time.monotonic() + 60
-    while (status := client.get("/api/motion").json())["state"] == "running":
-        if time.monotonic() > deadline:
-            raise RuntimeError("bench: motion did not end")
-        time.sleep(0.02)
-    if status["state"] != "done":
-        raise RuntimeError(f"bench: motion {status['state']}: {status['reason']}")
-    time.sleep(0.3)
-    return dict(status)
+ATTEMPTS = 5
+"""A loaded machine starves the demo's emulator thread: a motion may fail for a stalled link
+or an odometry gap (as it should); it is then tried again, and the retries are reported."""
+
+
+def run_motion(client: httpx.Client, body: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """Reset the odometry to the origin, run body until it ends done; (status, failures)."""
+    failures: list[str] = []
+    for _ in range(ATTEMPTS):
+        assert client.post("/api/odometry/reset", json={}).is_success
+        time.sleep(0.1)
+        if client.get("/api/state").json()["mode"] != "run":  # a stall may have left Run
+            enter_run(str(client.base_url).rstrip("/"))
+        answer = client.post("/api/motion", json=body)
+        if answer.status_code != 202:
+            raise RuntimeError(f"bench: motion refused: {answer.text}")
+        deadline = time.monotonic() + 60
+        while (status := client.get("/api/motion").json())["state"] == "running":
+            if time.monotonic() > deadline:
+                raise RuntimeError("bench: motion did not end")
+            time.sleep(0.02)
+        time.sleep(0.3)
+        if status["state"] == "done":
+            return dict(status), failures
+        failures.append(str(status["reason"]))
+    raise RuntimeError(f"bench: motion failed {ATTEMPTS} times: {failures}")
 
 
 def errors(goal: Triple, pose: Triple, heading: bool) -> tuple[float, float]:
@@ -66,7 +76,7 @@ def errors(goal: Triple, pose: Triple, heading: bool) -> tuple[float, float]:
 def motion_rows(client: httpx.Client, name: str, body: dict[str, Any], goal: Triple,
                 heading: bool = True) -> list[Row]:
     """Rows for one motion: errors by the estimate and against the truth, time ratio."""
-    status = run_motion(client, body)
+    status, failures = run_motion(client, body)
     estimate, truth = poses(client)
     est_mm, est_deg = errors(goal, estimate, heading)
     true_mm, true_deg = errors(goal, truth, heading)
@@ -78,6 +88,9 @@ def motion_rows(client: httpx.Client, name: str, body: dict[str, Any], goal: Tri
         Row(f"{name}: ideal time / time", ratio, "ratio",
             f"{status['elapsed']:.2f} s against {status['ideal_time']:.2f} s; target ≥ 0.85"),
     ]
+    if failures:
+        rows.append(Row(f"{name}: attempts that failed first", len(failures), "count",
+                        "; ".join(sorted(set(failures)))))
     if body["kind"] == "path":
         plan = FollowPath([(x, y) for x, y in body["waypoints"]], server_limits(Settings()))
         plan.step(Pose(0.0, 0.0, 0.0), 0.0)

@@ -138,8 +138,8 @@ class MotionRunner:
             self._end(MotionState.FAILED, f"link lost: {event.reason or 'disconnected'}")
         elif isinstance(event, ModeChanged) and event.mode != RobotMode.RUN.value:
             self._end(MotionState.FAILED, f"mode changed to {event.mode}")
-        elif self._check() and isinstance(event, Odometry):
-            self._step(event)
+        elif self._check() and isinstance(event, Odometry) and event.stamp >= self.stamp:
+            self._step(event)  # (an answer from before the start, say before a reset, is old)
 
     def stop(self) -> None:
         """The server is stopping: end the motion (the link's close sends zero)."""

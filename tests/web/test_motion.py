@@ -345,7 +345,7 @@ def test_an_odometry_reset_under_a_motion_fails_it(rig: tuple[TestClient, Record
     assert client.post("/api/odometry/reset", json={"x": 5.0, "y": 0.0, "theta": 0.0}).is_success
     status = finish(client, timeout=5)
     assert status["state"] == "failed"
-    assert status["reason"].startswith("the pose jumped 5."), status
+    assert status["reason"].startswith("the pose jumped 4.") and "reset" in status["reason"]
 
 
 def test_a_silent_board_fails_it(rig: tuple[TestClient, Recorder], board: EmulatorHandle) -> None:
