@@ -43,14 +43,27 @@ ATTEMPTS = 5
 or an odometry gap (as it should); it is then tried again, and the retries are reported."""
 
 
+def back_to_run(client: httpx.Client) -> None:
+    """Run mode again after a stall (the board's watchdog may have entered Emergency)."""
+    for _ in range(20):
+        mode = client.get("/api/state").json()["mode"]
+        if mode == "run":
+            return
+        if mode == "emergency":
+            client.post("/api/emergency", json={"active": False})
+        else:
+            client.post("/api/mode", json={"mode": "run"})
+        time.sleep(0.25)
+    raise RuntimeError("bench: the demo did not come back to Run")
+
+
 def run_motion(client: httpx.Client, body: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
     """Reset the odometry to the origin, run body until it ends done; (status, failures)."""
     failures: list[str] = []
     for _ in range(ATTEMPTS):
         assert client.post("/api/odometry/reset", json={}).is_success
         time.sleep(0.1)
-        if client.get("/api/state").json()["mode"] != "run":  # a stall may have left Run
-            enter_run(str(client.base_url).rstrip("/"))
+        back_to_run(client)
         answer = client.post("/api/motion", json=body)
         if answer.status_code != 202:
             raise RuntimeError(f"bench: motion refused: {answer.text}")

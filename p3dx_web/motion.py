@@ -22,8 +22,9 @@ NO_PROGRESS_TIMEOUT = 3.0
 """s without getting closer to the goal before a motion fails."""
 LATENCY = 0.12
 """s from a command to the robot moving at it (poll period, board PID): the brake leads by it."""
-ANGULAR_LATENCY = 0.1
-"""s, the same for turning: its deceleration is three times higher, so the lag counts more."""
+ANGULAR_LATENCY = 0.16
+"""s, the same for turning (measured on the faithful emulator: the turn rate lags its command
+by about 0.08 s and then settles slowly; the deceleration is three times higher)."""
 MAX_LATENCY = 0.5
 """s: the most a phase assumes after coming to rest off its goal again and again."""
 SETTLE_TIMEOUT = 1.0

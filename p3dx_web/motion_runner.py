@@ -30,8 +30,9 @@ log = logging.getLogger(__name__)
 ODOMETRY_GAP = 0.5
 """s without a new pose before a running motion fails (25 polls at 50 Hz; the arbiter drops
 the command after its own timeout anyway)."""
-JUMP_SLACK = 0.05
-"""m or rad a pose may move between two answers beyond what the robot's top speed allows."""
+JUMP_SLACK = 0.25
+"""m or rad a pose may move between two answers beyond the robot's top speed (a lost answer
+bridged by the reckoner, stamps bunched by a busy machine); a reset moves it further."""
 WATCH_PERIOD = 0.05
 """s between the runner's own checks while a motion runs (odometry may have stopped)."""
 
