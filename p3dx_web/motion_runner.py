@@ -27,9 +27,9 @@ from .robot import CommandRefused, RobotController
 from .settings import HARDWARE_MAX_ANGULAR, HARDWARE_MAX_LINEAR
 
 log = logging.getLogger(__name__)
-ODOMETRY_GAP = 0.5
-"""s without a new pose before a running motion fails (25 polls at 50 Hz; the arbiter drops
-the command after its own timeout anyway)."""
+ODOMETRY_GAP = 1.0
+"""s without a new pose before a running motion fails. The robot is stopped sooner: the
+arbiter drops the motion's command once it is older than the command timeout (0.5 s)."""
 JUMP_SLACK = 0.25
 """m or rad a pose may move between two answers beyond the robot's top speed (a lost answer
 bridged by the reckoner, stamps bunched by a busy machine); a reset moves it further."""

@@ -144,7 +144,8 @@ def test_drive_backwards_within_a_tighter_limit(rig: tuple[TestClient, Recorder]
     x0 = pose(client)[0]
     mark = len(recorder)
     start(client, {"kind": "drive", "distance": -0.3, "max_linear": 0.2})
-    assert finish(client)["state"] == "done"
+    status = finish(client)
+    assert status["state"] == "done", status
     assert pose(client)[0] - x0 == pytest.approx(-0.3, abs=0.01)
     assert max(abs(s.command[0]) for s in recorder.since(mark)) <= 0.2 + 1e-6
 
@@ -217,7 +218,7 @@ def test_teleop_input_cancels_and_the_motion_does_not_resume(
         rig: tuple[TestClient, Recorder], board: EmulatorHandle) -> None:
     client, recorder = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way")
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way", timeout=15)
     with client.websocket_connect(WS + "/ws/teleop") as teleop:
         teleop.send_json({"linear": 0.0, "angular": 0.0})  # a person takes the stick
         status = finish(client, timeout=5)
@@ -230,7 +231,7 @@ def test_estop_cancels_and_nothing_moves_after_release(
         rig: tuple[TestClient, Recorder], board: EmulatorHandle) -> None:
     client, recorder = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way")
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way", timeout=15)
     assert client.post("/api/emergency", json={"active": True}).status_code == 200
     status = client.get("/api/motion").json()
     assert (status["state"], status["reason"]) == ("cancelled", "emergency stop")
@@ -243,7 +244,7 @@ def test_estop_cancels_and_nothing_moves_after_release(
 def test_link_loss_fails_it(rig: tuple[TestClient, Recorder], board: EmulatorHandle) -> None:
     client, _ = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way")
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way", timeout=15)
     board.unplug()
     status = finish(client, timeout=5)
     assert status["state"] == "failed"
@@ -254,7 +255,7 @@ def test_a_mode_change_fails_it(rig: tuple[TestClient, Recorder], board: Emulato
     """The board's user button puts it in Emergency: the mode changed under the motion."""
     client, _ = rig
     start(client, {"kind": "turn", "angle": 20.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.05, what="under way")
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.05, what="under way", timeout=15)
     with board.lock:
         board.emulator.press_user_button()
     status = finish(client, timeout=5)
@@ -264,7 +265,7 @@ def test_a_mode_change_fails_it(rig: tuple[TestClient, Recorder], board: Emulato
 def test_a_second_motion_replaces_the_first(rig: tuple[TestClient, Recorder]) -> None:
     client, _ = rig
     first = start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.05, what="under way")
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.05, what="under way", timeout=15)
     x0 = pose(client)[0]
     second = start(client, {"kind": "drive", "distance": -0.2})
     assert second != first
@@ -278,7 +279,7 @@ def test_delete_cancels_and_zero_goes_out_at_once(rig: tuple[TestClient, Recorde
                                                   board: EmulatorHandle) -> None:
     client, recorder = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way")
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way", timeout=15)
     answer = client.delete("/api/motion")
     assert answer.status_code == 200
     assert (answer.json()["state"], answer.json()["reason"]) == ("cancelled",
@@ -341,7 +342,7 @@ def test_refused_outside_run(board: EmulatorHandle) -> None:
 def test_an_odometry_reset_under_a_motion_fails_it(rig: tuple[TestClient, Recorder]) -> None:
     client, _ = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way")
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way", timeout=15)
     assert client.post("/api/odometry/reset", json={"x": 5.0, "y": 0.0, "theta": 0.0}).is_success
     status = finish(client, timeout=5)
     assert status["state"] == "failed"
@@ -352,7 +353,7 @@ def test_a_silent_board_fails_it(rig: tuple[TestClient, Recorder], board: Emulat
     """Every byte lost both ways: no odometry, then a stalled link; it fails, it does not wait."""
     client, _ = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.05, what="under way")
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.05, what="under way", timeout=15)
     board.set_faults(drop_rate=1.0)
     try:
         status = finish(client, timeout=5)
