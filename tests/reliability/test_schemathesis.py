@@ -24,10 +24,11 @@ from emulator.transport import EmulatorHandle
 from tests.web.conftest import live_server, server_settings, wait_for
 
 MAX_EXAMPLES = 30
-RUNTIME_LIMITS = {"/api/velocity"}
+RUNTIME_LIMITS = {"/api/velocity", "/api/motion"}
 """The schema documents the hardware's bounds (±1.2 m/s, ±5.2 rad/s); the server's own limits
-are settings (0.75, 2.0 by default) refused with 422, so a schema-valid velocity beyond them is
-rightly refused: positive-data acceptance is not checked there (everything else is)."""
+are settings (0.75, 2.0 by default) refused with 422, so a schema-valid velocity (or a motion's
+`max_linear`/`max_angular`, or a path over 100 m long) beyond them is rightly refused:
+positive-data acceptance is not checked there (everything else is)."""
 UNPARSABLE_BODY = 400
 """FastAPI answers a body that is not JSON at all with 400, which the routes do not document;
 for schema-invalid cases the status is checked here instead (a 4xx the API uses, never 5xx)."""
