@@ -1,4 +1,4 @@
-"""The motion panel in real Chromium: a motion started over REST shows, runs, and Cancel stops it."""
+"""The motion panel in real Chromium: a motion started over REST shows, and Cancel stops it."""
 
 from __future__ import annotations
 

@@ -121,6 +121,12 @@ def finish(client: TestClient, timeout: float = MOTION_TIMEOUT) -> dict[str, Any
     return dict(status)
 
 
+def under_way(client: TestClient, progress: float) -> None:
+    """Wait until the running motion has done `progress` of its way (generously, under load)."""
+    wait_for(lambda: client.get("/api/motion").json()["progress"] > progress, timeout=15,
+             what="motion under way")
+
+
 def heading_error(a: float, b: float) -> float:
     return abs(math.remainder(a - b, math.tau))
 
@@ -218,7 +224,7 @@ def test_teleop_input_cancels_and_the_motion_does_not_resume(
         rig: tuple[TestClient, Recorder], board: EmulatorHandle) -> None:
     client, recorder = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way", timeout=15)
+    under_way(client, 0.1)
     with client.websocket_connect(WS + "/ws/teleop") as teleop:
         teleop.send_json({"linear": 0.0, "angular": 0.0})  # a person takes the stick
         status = finish(client, timeout=5)
@@ -231,7 +237,7 @@ def test_estop_cancels_and_nothing_moves_after_release(
         rig: tuple[TestClient, Recorder], board: EmulatorHandle) -> None:
     client, recorder = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way", timeout=15)
+    under_way(client, 0.1)
     assert client.post("/api/emergency", json={"active": True}).status_code == 200
     status = client.get("/api/motion").json()
     assert (status["state"], status["reason"]) == ("cancelled", "emergency stop")
@@ -244,7 +250,7 @@ def test_estop_cancels_and_nothing_moves_after_release(
 def test_link_loss_fails_it(rig: tuple[TestClient, Recorder], board: EmulatorHandle) -> None:
     client, _ = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way", timeout=15)
+    under_way(client, 0.1)
     board.unplug()
     status = finish(client, timeout=5)
     assert status["state"] == "failed"
@@ -255,7 +261,7 @@ def test_a_mode_change_fails_it(rig: tuple[TestClient, Recorder], board: Emulato
     """The board's user button puts it in Emergency: the mode changed under the motion."""
     client, _ = rig
     start(client, {"kind": "turn", "angle": 20.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.05, what="under way", timeout=15)
+    under_way(client, 0.05)
     with board.lock:
         board.emulator.press_user_button()
     status = finish(client, timeout=5)
@@ -265,7 +271,7 @@ def test_a_mode_change_fails_it(rig: tuple[TestClient, Recorder], board: Emulato
 def test_a_second_motion_replaces_the_first(rig: tuple[TestClient, Recorder]) -> None:
     client, _ = rig
     first = start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.05, what="under way", timeout=15)
+    under_way(client, 0.05)
     x0 = pose(client)[0]
     second = start(client, {"kind": "drive", "distance": -0.2})
     assert second != first
@@ -279,7 +285,7 @@ def test_delete_cancels_and_zero_goes_out_at_once(rig: tuple[TestClient, Recorde
                                                   board: EmulatorHandle) -> None:
     client, recorder = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way", timeout=15)
+    under_way(client, 0.1)
     answer = client.delete("/api/motion")
     assert answer.status_code == 200
     assert (answer.json()["state"], answer.json()["reason"]) == ("cancelled",
@@ -342,7 +348,7 @@ def test_refused_outside_run(board: EmulatorHandle) -> None:
 def test_an_odometry_reset_under_a_motion_fails_it(rig: tuple[TestClient, Recorder]) -> None:
     client, _ = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.1, what="under way", timeout=15)
+    under_way(client, 0.1)
     assert client.post("/api/odometry/reset", json={"x": 5.0, "y": 0.0, "theta": 0.0}).is_success
     status = finish(client, timeout=5)
     assert status["state"] == "failed"
@@ -353,7 +359,7 @@ def test_a_silent_board_fails_it(rig: tuple[TestClient, Recorder], board: Emulat
     """Every byte lost both ways: no odometry, then a stalled link; it fails, it does not wait."""
     client, _ = rig
     start(client, {"kind": "drive", "distance": 3.0})
-    wait_for(lambda: client.get("/api/motion").json()["progress"] > 0.05, what="under way", timeout=15)
+    under_way(client, 0.05)
     board.set_faults(drop_rate=1.0)
     try:
         status = finish(client, timeout=5)
