@@ -3,9 +3,11 @@
 A `Listener` of the event bus: each `Odometry` event steps the motion with the message's
 pose and commands its velocity through the arbiter as source `motion` (below teleop, above
 REST). Whatever makes driving unsafe ends it with the reason and zero goes out: teleop input
-(cancelled: a person took the stick), the e-stop (cancelled), a mode change, a link loss, a
-stalled link, or no odometry for `ODOMETRY_GAP` s (failed). State changes are announced as a
-`StateChanged` (the teleop hub tells its clients) and ride on every odometry message.
+(cancelled: a person took the stick), the e-stop (cancelled), a mode change, a link loss, or
+no odometry for `ODOMETRY_GAP` s, a stalled link among them (failed). A shorter stall is
+ridden out: the arbiter stops the robot once the motion's command is older than its timeout.
+State changes are announced as a `StateChanged` (the teleop hub tells its clients) and ride
+on every odometry message.
 """
 
 from __future__ import annotations
@@ -171,8 +173,6 @@ class MotionRunner:
             reason = (MotionState.FAILED, "link lost")
         elif controller.mode is not RobotMode.RUN:
             reason = (MotionState.FAILED, f"mode changed to {controller.mode.value}")
-        elif controller.link.stats.stalled:
-            reason = (MotionState.FAILED, "link stalled: the board stopped answering")
         if reason is not None:
             self._end(*reason)
             return False
@@ -244,6 +244,8 @@ class MotionRunner:
         if self.motion is None or not self.motion.running or not self._check():
             return
         if time.monotonic() - self._last_pose > ODOMETRY_GAP:
-            self._end(MotionState.FAILED, f"no odometry for {ODOMETRY_GAP:g} s")
+            stalled = self.controller.link.stats.stalled  # a stall is a gap with a known cause
+            self._end(MotionState.FAILED, "link stalled: the board stopped answering" if stalled
+                      else f"no odometry for {ODOMETRY_GAP:g} s")
             return
         self._arm_watch()
