@@ -15,7 +15,7 @@ from pathlib import Path
 from .common import Row
 
 BENCHMARKS = ["codec", "link", "latency", "browser_latency", "fanout", "footprint",
-              "emulator", "recording", "foxglove", "odometry"]
+              "emulator", "recording", "foxglove", "odometry", "motion"]
 RESULTS = Path(__file__).with_name("RESULTS.md")
 TARGET = re.compile(r"target ([≥≤]) ([0-9.]+)")
 

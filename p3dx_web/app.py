@@ -25,6 +25,7 @@ from .addresses import PortInUse
 from .deps import EXCEPTION_HANDLERS
 from .docs import API_DESCRIPTION, TAGS, install_docs
 from .link import RobotLink
+from .motion_runner import MotionRunner
 from .odometry import HostOdometry, TruthFrame, repeats_counts
 from .profile import (
     DEMO_PROFILE_PATH,
@@ -34,7 +35,7 @@ from .profile import (
     load_requests,
 )
 from .robot import RobotController
-from .routers import config, control, demo, odometry, recording, replay, state
+from .routers import config, control, demo, motion, odometry, recording, replay, state
 from .scene_listener import SceneListener
 from .settings import Settings
 from .ws import OdometryFanout, TeleopHub
@@ -90,6 +91,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(state.router)
     app.include_router(config.router)
     app.include_router(control.router)
+    app.include_router(motion.router)
     app.include_router(odometry.router)
     app.include_router(demo.router)
     app.include_router(recording.router)
@@ -174,6 +176,8 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     app.state.teleop = TeleopHub(controller)
     controller.bus.add_listener(app.state.odometry_fanout)
     controller.bus.add_listener(app.state.teleop)
+    app.state.motions = MotionRunner(controller)
+    controller.bus.add_listener(app.state.motions)
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)

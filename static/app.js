@@ -8,6 +8,7 @@ import { setupPowerCycle } from "./firmware.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
 import { KeyboardInput } from "./keyboard.js";
+import { MotionPanel } from "./motion.js";
 import { TeleopSender } from "./teleop.js";
 import { TelemetryView } from "./telemetry.js";
 import { driveBlocker, driveHint, emergencySourceText, sceneUrl } from "./wording.js";
@@ -124,6 +125,7 @@ function onTeleopMessage(message) {
     state.stalled = Boolean(message.stalled);
     if ("emergency_source" in message) state.emergencySource = message.emergency_source;
     logStateChanges(message);
+    motionPanel.update(message.motion);
     if (!canDrive()) sender.stop({ sendZero: false });
     render();
   } else if (message.type === "error") {
@@ -257,6 +259,7 @@ async function pollState() {
 const telemetry = new TelemetryView($, {
   staleAfterS: () => Math.max(0.5, 5 / (state.info?.poll_hz ?? 50)),
 });
+const motionPanel = new MotionPanel($, callApi);
 
 new ReconnectingSocket("/ws/odometry", {
   onOpen: () => {
@@ -267,12 +270,16 @@ new ReconnectingSocket("/ws/odometry", {
     state.odometryOpen = false;
     render();
   },
-  onMessage: (odometry) => telemetry.push(odometry),
+  onMessage: (odometry) => {
+    telemetry.push(odometry);
+    motionPanel.update(odometry.motion);
+  },
 });
 
 /** Redraw the plots and odometry readouts at most ~20 times a second. */
 function animate() {
   telemetry.draw();
+  motionPanel.draw();
   setTimeout(() => requestAnimationFrame(animate), 50);
 }
 
