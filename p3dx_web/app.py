@@ -20,7 +20,7 @@ from .deps import EXCEPTION_HANDLERS
 from .link import RobotLink
 from .profile import DEMO_PROFILE_PATH, load_requests
 from .robot import RobotController
-from .routers import config, control, state
+from .routers import config, control, demo, state
 from .scene_listener import SceneListener
 from .settings import Settings
 from .ws import OdometryFanout, TeleopHub
@@ -71,6 +71,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(state.router)
     app.include_router(config.router)
     app.include_router(control.router)
+    app.include_router(demo.router)
     app.include_router(ws_router)
     page = static_dir()
     if page is not None:
@@ -86,11 +87,13 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     app.state.emulator = None
     timeout = settings.transaction_timeout
     if settings.demo:
+        from emulator import Emulator, EmulatorConfig
         from emulator.transport import serve_pty
 
         sys.setswitchinterval(min(sys.getswitchinterval(), DEMO_SWITCH_INTERVAL))
         timeout = max(timeout, DEMO_TRANSACTION_TIMEOUT)
-        handle = serve_pty(baud=115200)
+        # The demo's board runs the firmware the server is told about (stock by default).
+        handle = serve_pty(Emulator(EmulatorConfig(firmware=settings.firmware)), baud=115200)
         stack.callback(handle.close)
         app.state.emulator = handle
         url = handle.url

@@ -15,6 +15,7 @@ import dataclasses
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +40,8 @@ from protocol import (
 from . import events
 from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
 from .events import EventBus
+from .firmware_guard import BoardHealth
+from .followups import MAY_DRIVE_IN_CONFIG
 from .link import LinkClosed, LinkEvent, RobotLink
 from .mode import STATUS_TYPES, RobotMode
 from .settings import Settings
@@ -86,6 +89,9 @@ class RobotController:
             max_angular_accel=settings.max_angular_accel,
         )
         self.config = AcceptedConfig()
+        self.health = BoardHealth()
+        self._first_status = True
+        """The next status answer is the first since link-up (or a power cycle)."""
         self.wire_command = WireCommand()
         self.latest_odometry: dict[str, Any] | None = None
         self.latch_source: str | None = None
@@ -99,6 +105,7 @@ class RobotController:
         self._seen_connected = False
         link.velocity_provider = self._provide_velocity
         link.velocity_unconfirmed = self._zero_again
+        link.estop_requested = self._on_link_latched
         link.observer = self
 
     @property
@@ -124,6 +131,8 @@ class RobotController:
             raise LinkClosed(f"serial link {self.link.url} is down")
         if self.mode is not RobotMode.RUN:
             raise CommandRefused(f"velocity needs Run mode; the robot is in {self.mode.value}")
+        if self.health.needs_reset is not None:
+            raise CommandRefused(self.health.needs_reset)
         now = time.monotonic()
         with self._lock:
             self.arbiter.command(source, linear, angular, now)
@@ -156,8 +165,11 @@ class RobotController:
 
     # ---- emergency ----
 
-    async def emergency(self, active: bool, source: str) -> Response:
-        """Latch the e-stop (Emergency_Begin ahead of all) or release it (Emergency_End)."""
+    async def emergency(self, active: bool, source: str) -> Response | None:
+        """Latch the e-stop (Emergency_Begin ahead of all) or release it (Emergency_End).
+
+        Latching answers None when the link is down: the latch holds on the server and
+        Emergency_Begin goes out first when the link returns."""
         if active:
             with self._lock:
                 self.arbiter.latch()
@@ -165,9 +177,15 @@ class RobotController:
             self.link.estop_latched = True
             self.link.drop_velocity()
             self.latch_source = source
+            log.warning("e-stop latched by %s", source)
             self.bus.publish(events.EstopChanged(time.time(), True, source))
             self._loop.call_soon(self.state_changed)
-            return await self.request(EmergencyBegin(), urgent=True)
+            try:
+                return await self.request(EmergencyBegin(), urgent=True)
+            except LinkClosed:
+                log.warning("e-stop latched with the link down: Emergency_Begin goes out "
+                            "first when it returns")
+                return None
         if not self.link.connected:
             raise LinkClosed("the serial link is down; the e-stop stays latched")
         latches = self._latches
@@ -178,9 +196,44 @@ class RobotController:
             self.arbiter.unlatch()
         self.link.estop_latched = False
         self.latch_source = None
+        log.warning("e-stop released by %s (%s)", source, Result(answer.result).name)
         self.bus.publish(events.EstopChanged(time.time(), False, source))
         self.state_changed()
         return answer
+
+    def _on_link_latched(self, reason: str, needs_reset: bool) -> None:
+        """The link latched the e-stop by itself (the board left Run): latch here too."""
+        if needs_reset:
+            self.health.needs_reset = reason
+        with self._lock:
+            self.arbiter.latch()
+            self._latches += 1
+        self.latch_source = "firmware"
+        stamp = time.time()
+        self.bus.publish(events.EstopChanged(stamp, True, "firmware"))
+        self._notice("estop_latched", reason, stamp)
+
+    def _notice(self, kind: str, message: str, stamp: float) -> None:
+        """Tell the operator (an event on /ws/teleop) something the server did or found."""
+        self.bus.publish(events.LinkNotice(stamp, {"kind": kind, "message": message,
+                                                   "stamp": stamp}))
+
+    async def power_cycle(self, power_cycle: Callable[[], object]) -> None:
+        """Power-cycle the (emulated) board on the link thread; the link then re-learns it."""
+        def action() -> None:
+            power_cycle()
+            self.config = AcceptedConfig()
+            self.health.powered_up()
+            self.link.followups.left_run_by_itself = False
+            self._first_status = True
+            log.warning("the board was power-cycled: re-learning its mode")
+
+        await asyncio.wrap_future(self.link.run_on_link(action))
+        self.state_changed()
+
+    def warnings(self) -> list[str]:
+        """What the operator must know before expecting the robot to move."""
+        return [w for w in (self.health.needs_reset, self.health.warning) if w]
 
     def emergency_state(self) -> dict[str, Any]:
         """The e-stop as the API shows it: active (latched or firmware in Emergency)."""
@@ -197,6 +250,10 @@ class RobotController:
             self.bus.publish(events.Exchange(stamp, request, answer))
         if answer is None:
             return
+        reason = self.health.observe(request, answer)
+        if reason is not None:
+            log.error("%s", reason)
+            self._notice("board_needs_reset", reason, stamp)
         ok = answer.result == Result.Ok
         kind = CONFIG_KINDS.get(type(request))
         if ok and kind is not None:
@@ -225,8 +282,15 @@ class RobotController:
             self.link.drop_velocity()
         stamp = time.time()
         connected, mode = self.link.connected, self.mode
+        may_drive = self.link.followups.left_run_by_itself
+        self.health.seen_in(mode, may_drive)
+        if not may_drive and self.health.needs_reset == MAY_DRIVE_IN_CONFIG:
+            self.health.needs_reset = None
         if connected != self._seen_connected:
             self._seen_connected = connected
+            if connected:  # a new link: what was set on the board before is not known
+                self.health.lost_track()
+                self._first_status = True
             self.bus.publish(events.LinkStatus(stamp, connected, self.link.url,
                                                None if connected else self.link.last_error))
         if mode is not self._seen_mode:
@@ -235,9 +299,10 @@ class RobotController:
         self.bus.publish(events.StateChanged(stamp))
 
     def on_unsolicited(self, event: LinkEvent) -> None:
-        """The firmware stopped the motors (fault pin) or saw a UART error: hold zero."""
+        """The fault pin stopped the motors for good, a UART error for one control tick only
+        (the link sends zero after it): either way no held command resumes by itself."""
         with self._lock:
-            self.arbiter.clear()  # the firmware stopped the motors: nothing resumes by itself
+            self.arbiter.clear()
             self.arbiter.mark_zero_pending()
         self.bus.publish(events.LinkNotice(event.stamp, event.as_dict()))
 
@@ -252,6 +317,9 @@ class RobotController:
     def _on_status(self, status: Response, stamp: float) -> None:
         self._seq += 1
         message = odometry_json(status, stamp, self._seq)
+        if self._first_status:  # counted from the board's reset (firmware.md item 6)
+            self._first_status = False
+            message["delta_ms"] = None
         command = self.wire_command
         message["command"] = {"linear": command.linear, "angular": command.angular,
                               "source": command.source}

@@ -1,8 +1,11 @@
 """API schemas (pydantic), separate from the protocol dataclasses; SI units, REP-103.
 
 Bounds mirror what the wire and the firmware accept, so bad input is a 422 before anything
-is sent: floats must be finite and fit f32, tick counts and the LED period must fit u32 and be
-positive, geometry must be positive (the firmware would answer 17/18/19/20 otherwise).
+is sent: floats must be finite and fit f32, the LED period must fit u32 and be positive,
+geometry must be positive (the firmware would answer 17/18/19/20 otherwise). Stricter still
+where the firmware accepts what it cannot survive (firmware.md, "What the code really does"):
+ticks per revolution below 2^31 (item 12: stored as i32), LED red and orange voltages above
+0 and hysteresis at least 0 (item 7: its LED init refuses them at ModeChange_Run, for good).
 """
 
 from __future__ import annotations
@@ -15,6 +18,9 @@ from protocol import ConfigLed, ConfigPid, ConfigRobot, PidConstants
 
 F32_MAX = 3.4028234663852886e38
 U32_MAX = 2**32 - 1
+I32_MAX = 2**31 - 1
+F32_MIN_POSITIVE = 1.401298464324817e-45
+"""The smallest float32 above 0: anything smaller is 0 on the wire."""
 
 F32 = Annotated[float, Field(ge=-F32_MAX, le=F32_MAX, allow_inf_nan=False)]
 PositiveF32 = Annotated[float, Field(gt=0.0, le=F32_MAX, allow_inf_nan=False)]
@@ -29,6 +35,13 @@ def _integral_float_as_int(value: Any) -> Any:
 
 PositiveU32 = Annotated[int, Field(gt=0, le=U32_MAX, strict=True),
                         BeforeValidator(_integral_float_as_int)]
+TicksPerRevolution = Annotated[
+    int, Field(gt=0, le=I32_MAX, strict=True,
+               description="below 2^31: the firmware stores it as a signed 32-bit value"),
+    BeforeValidator(_integral_float_as_int)]
+LedVoltage = Annotated[float, Field(ge=F32_MIN_POSITIVE, le=F32_MAX, allow_inf_nan=False,
+                                    description="V, above 0 (as a float32): the firmware stores"
+                                                " 0 or less but then cannot enter Run until reset")]
 
 
 class Strict(BaseModel):
@@ -69,8 +82,8 @@ class RobotConfig(Strict):
     baseline: PositiveF32
     wheel_circumference_left: PositiveF32
     wheel_circumference_right: PositiveF32
-    ticks_per_revolution_left: PositiveU32
-    ticks_per_revolution_right: PositiveU32
+    ticks_per_revolution_left: TicksPerRevolution
+    ticks_per_revolution_right: TicksPerRevolution
 
     def to_message(self) -> ConfigRobot:
         """The Config_Robot request."""
@@ -117,9 +130,10 @@ class PidConfig(Strict):
 class LedConfig(Strict):
     """Battery LED thresholds (V) and update period (ms)."""
 
-    voltage_red: F32
-    voltage_orange: F32
-    voltage_hysteresis: F32
+    voltage_red: LedVoltage
+    voltage_orange: LedVoltage
+    voltage_hysteresis: Annotated[float, Field(ge=0.0, le=F32_MAX, allow_inf_nan=False,
+                                               description="V, 0 or more (as the LED init)")]
     update_period: PositiveU32
 
     def to_message(self) -> ConfigLed:
@@ -145,3 +159,7 @@ class VelocityAnswer(ResultBody):
 
     command: Command
     driving: bool = Field(description="false when a higher-priority source drives instead")
+    configured: bool | None = Field(None, description=(
+        "false: the PID gains in force are the firmware's power-up defaults, which do not move "
+        "the robot; null: unknown (not set since the server found the board)"))
+    warning: str | None = Field(None, description="why the robot may not move, if it may not")
