@@ -14,7 +14,7 @@ from pydantic import ValidationError
 from .access import generate_token, is_loopback_host
 from .app import create_app
 from .logs import configure_logging
-from .profile import ProfileError, load_requests
+from .profile import ProfileError, check_demo_profile, load_error_model, load_requests
 from .serving import bound_port, uvicorn_config
 from .settings import Settings
 
@@ -38,6 +38,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "the server refuses Run → Config; fixed: a patched board")
     parser.add_argument("--profile", help="TOML profile pushed whenever the board is next seen "
                                           "in Config (link up, power cycle, leaving Emergency)")
+    parser.add_argument("--control-hz", type=float,
+                        help="the board's control-loop rate (default 96 MHz / 65536 = 1464.8)")
+    parser.add_argument("--demo-profile", help="with --demo: TOML whose [emulator] table is the "
+                                               "emulated robot's physics (true geometry, ...)")
     parser.add_argument("--command-timeout", type=float, help="s a command holds (default 0.5)")
     parser.add_argument("--max-linear", type=float, help="m/s (default 0.75, at most 1.2)")
     parser.add_argument("--max-angular", type=float, help="rad/s (default 2.0, at most 5.2)")
@@ -102,6 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if settings.profile is not None:
             load_requests(settings.profile)  # a bad profile stops us here, clearly
+            load_error_model(settings.profile)
+        if settings.demo_profile is not None:
+            check_demo_profile(settings.demo_profile)
         started = asyncio.run(serve(settings))
     except ProfileError as exc:
         print(f"p3dx-web: {exc}", file=sys.stderr)

@@ -30,6 +30,12 @@ class Settings(BaseSettings):
     firmware: Literal["stock", "fixed"] = "stock"
     """stock: the board's Run → Config is broken, so the server refuses it; fixed: allowed."""
     profile: Path | None = None
+    demo_profile: Path | None = None
+    """With demo: a TOML whose `[emulator]` table is the emulated robot's physics."""
+    control_hz: float = Field(96e6 / 65536, gt=0.0, allow_inf_nan=False)
+    """Hz: the board's real control-loop rate (firmware.md), for the tick correction."""
+    repeated_counts: bool = True
+    """The firmware repeats each status's partial counts (stock firmware); false when fixed."""
     command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
     transaction_timeout: float = Field(0.05, gt=0.0, le=1.0, allow_inf_nan=False)
     max_linear: float = Field(0.75, gt=0.0, allow_inf_nan=False)
