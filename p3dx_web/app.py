@@ -20,6 +20,7 @@ from . import __version__
 from .access import AccessMiddleware, AccessPolicy
 from .deps import EXCEPTION_HANDLERS
 from .link import RobotLink
+from .motion_runner import MotionRunner
 from .odometry import HostOdometry, TruthFrame, repeats_counts
 from .profile import (
     DEMO_PROFILE_PATH,
@@ -29,7 +30,7 @@ from .profile import (
     load_requests,
 )
 from .robot import RobotController
-from .routers import config, control, demo, odometry, state
+from .routers import config, control, demo, motion, odometry, state
 from .scene_listener import SceneListener
 from .settings import Settings
 from .ws import OdometryFanout, TeleopHub
@@ -81,6 +82,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(config.router)
     app.include_router(control.router)
     app.include_router(demo.router)
+    app.include_router(motion.router)
     app.include_router(odometry.router)
     app.include_router(ws_router)
     page = static_dir()
@@ -129,6 +131,8 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     app.state.teleop = TeleopHub(controller)
     controller.bus.add_listener(app.state.odometry_fanout)
     controller.bus.add_listener(app.state.teleop)
+    app.state.motions = MotionRunner(controller)
+    controller.bus.add_listener(app.state.motions)
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)

@@ -36,7 +36,7 @@ from protocol import (
 )
 
 from . import events
-from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
+from .command import MOTION, REST, TELEOP, CommandArbiter, SourceSpec, Twist
 from .events import EventBus
 from .firmware_guard import BoardHealth
 from .followups import MAY_DRIVE_IN_CONFIG
@@ -82,7 +82,8 @@ class RobotController:
         self._lock = threading.Lock()
         timeout = settings.command_timeout
         self.arbiter = CommandArbiter(
-            {TELEOP: SourceSpec(10, timeout), REST: SourceSpec(5, timeout)},
+            {TELEOP: SourceSpec(10, timeout), MOTION: SourceSpec(7, timeout),
+             REST: SourceSpec(5, timeout)},
             max_linear=settings.max_linear,
             max_angular=settings.max_angular,
             max_linear_accel=settings.max_linear_accel,
@@ -94,6 +95,8 @@ class RobotController:
         """The next status answer is the first since link-up (or a power cycle)."""
         self.wire_command = WireCommand()
         self.latest_odometry: dict[str, Any] | None = None
+        self.motion: dict[str, Any] | None = None
+        """The current or last motion in short (`MotionRunner.summary`), on every odometry."""
         self.odometry = odometry or HostOdometry(
             DEFAULT_ROBOT, control_hz=settings.control_hz,
             repeated_counts=settings.repeated_counts)
@@ -129,6 +132,13 @@ class RobotController:
 
     def command(self, source: str, linear: float, angular: float) -> asyncio.Future[Response]:
         """Record a command from source and push the arbiter's output to the wire now."""
+        now = self.hold(source, linear, angular)
+        with self._lock:
+            twist = self.arbiter.step(now)
+        return self._push(twist)
+
+    def hold(self, source: str, linear: float, angular: float) -> float:
+        """Record a command from source for the next poll to send (no extra frame); its time."""
         if self.arbiter.latched:
             raise CommandRefused("the emergency stop is latched; release it first")
         if not self.link.connected:
@@ -140,8 +150,7 @@ class RobotController:
         now = time.monotonic()
         with self._lock:
             self.arbiter.command(source, linear, angular, now)
-            twist = self.arbiter.step(now)
-        return self._push(twist)
+        return now
 
     def release(self, source: str) -> None:
         """Drop source's command at once (client gone); zero goes out if nothing else drives."""
@@ -333,6 +342,7 @@ class RobotController:
         command = self.wire_command
         message["command"] = {"linear": command.linear, "angular": command.angular,
                               "source": command.source}
+        message["motion"] = self.motion
         self.latest_odometry = message
         self.bus.publish(events.Odometry(stamp, message))
 

@@ -146,6 +146,7 @@ class TeleopHub:
             "connected": controller.link.connected,
             "stalled": controller.link.stats.stalled,
             "warnings": controller.warnings(),
+            "motion": controller.motion,
         }
 
     def broadcast(self) -> None:
