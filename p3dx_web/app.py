@@ -18,6 +18,7 @@ from protocol import DEFAULT_ROBOT
 
 from . import __version__
 from .access import AccessMiddleware, AccessPolicy
+from .calibration.wiring import make_calibration
 from .deps import EXCEPTION_HANDLERS
 from .link import RobotLink
 from .motion_runner import MotionRunner
@@ -30,7 +31,7 @@ from .profile import (
     load_requests,
 )
 from .robot import RobotController
-from .routers import config, control, demo, motion, odometry, state
+from .routers import calibration, config, control, demo, motion, odometry, state
 from .scene_listener import SceneListener
 from .settings import Settings
 from .ws import OdometryFanout, TeleopHub
@@ -84,6 +85,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(demo.router)
     app.include_router(motion.router)
     app.include_router(odometry.router)
+    app.include_router(calibration.router)
     app.include_router(ws_router)
     page = static_dir()
     if page is not None:
@@ -133,6 +135,7 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     controller.bus.add_listener(app.state.teleop)
     app.state.motions = MotionRunner(controller)
     controller.bus.add_listener(app.state.motions)
+    app.state.calibration = make_calibration(app, settings, controller, app.state.motions)
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)

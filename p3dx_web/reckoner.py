@@ -127,6 +127,8 @@ class DeadReckoner:
         self._pending: Geometry | None = None
         self._use(geometry)
         self.answers = 0
+        self.wheel_ticks = (0.0, 0.0)
+        """Ticks counted since start (left, right), repeated partial counts corrected."""
         self._prev: tuple[float, float, float, float] | None = None
         """Previous answer: arrival stamp, board x, y, θ."""
         self._prev_rates: tuple[float, float] | None = None
@@ -206,6 +208,7 @@ class DeadReckoner:
             else:
                 left, right = float(raw_left), float(raw_right)
         d_left, d_right = left * self._m_left, right * self._m_right
+        self.wheel_ticks = (self.wheel_ticks[0] + left, self.wheel_ticks[1] + right)
         b = self._baseline
         if link_up:  # the board may have reset meanwhile: its pose proves nothing
             self.gaps += 1
