@@ -136,6 +136,7 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     app.state.motions = MotionRunner(controller)
     controller.bus.add_listener(app.state.motions)
     app.state.calibration = make_calibration(app, settings, controller, app.state.motions)
+    stack.callback(app.state.calibration.abandon, "abandoned: the server is stopping")
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)

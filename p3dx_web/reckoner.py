@@ -145,6 +145,11 @@ class DeadReckoner:
         """The geometry in force (a pending one applies from the next answer)."""
         return self._geometry
 
+    @property
+    def latest_geometry(self) -> Geometry:
+        """The geometry last set: the pending one if it has not applied yet."""
+        return self._pending or self._geometry
+
     def set_geometry(self, geometry: Geometry) -> None:
         """The board accepted a new Config_Robot: use it from the next answer on."""
         self._pending = geometry

@@ -182,7 +182,7 @@ class Calibration:
 
     def host_geometry(self) -> Geometry:
         """The geometry the host reckoner uses now."""
-        return self.controller.odometry.reckoner.geometry
+        return self.controller.odometry.reckoner.latest_geometry
 
     def status(self) -> dict[str, Any]:
         """The API's view of the procedure."""
