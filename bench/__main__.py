@@ -14,7 +14,8 @@ from pathlib import Path
 
 from .common import Row
 
-BENCHMARKS = ["codec", "link", "latency", "fanout", "footprint", "emulator", "odometry", "motion"]
+BENCHMARKS = ["codec", "link", "latency", "fanout", "footprint", "emulator", "odometry", "motion",
+              "calibration"]
 RESULTS = Path(__file__).with_name("RESULTS.md")
 TARGET = re.compile(r"target ([≥≤]) ([0-9.]+)")
 

@@ -1,0 +1,38 @@
+"""The calibration wizard in real Chromium: squares from the page, results, clusters, apply."""
+
+from __future__ import annotations
+
+import pytest
+from playwright.sync_api import Page
+
+from tests.browser.browser_support import Server, wait_until
+
+pytestmark = pytest.mark.browser
+
+
+def test_the_wizard_drives_squares_shows_the_result_and_applies(driving: Page,
+                                                                server: Server) -> None:
+    page = driving
+    page.get_by_test_id("calibration").locator("summary").click()
+    page.get_by_test_id("cal-measure").select_option("truth")  # the demo's ground truth
+    page.get_by_test_id("cal-side").fill("0.5")
+    page.get_by_test_id("cal-runs").fill("1")
+    page.get_by_test_id("cal-start-squares").click()
+    wait_until(lambda: server.get("/api/calibration")["state"] in ("driving", "done"), 10,
+               "the squares started")
+    assert "keep clear" in page.get_by_test_id("cal-step").text_content()
+    assert page.get_by_test_id("cal-abandon").is_visible()
+    state = wait_until(lambda: (s := server.get("/api/calibration"))["state"]
+                       in ("done", "run_failed") and s, 120, "the squares driven")
+    if state["state"] == "run_failed":
+        pytest.skip(f"the loaded machine failed a run ({state['reason']}); the wire tests "
+                    "cover repeating it")
+    page.get_by_test_id("cal-result").wait_for(state="visible", timeout=10_000)
+    emax = page.get_by_test_id("cal-emax").text_content()
+    assert emax == f"{state['result']['e_max_syst']:.4f} m"
+    assert page.get_by_test_id("cal-clusters").locator("circle").count() == 4  # 2 runs + 2 c.g.
+    assert "E_b" in page.get_by_test_id("cal-figures").text_content()
+    page.get_by_test_id("cal-apply").click()
+    wait_until(lambda: "after its next reset" in page.get_by_test_id("cal-applied").text_content(),
+               10, "the page says the board gets it after a reset")
+    assert page.get_by_test_id("cal-apply").is_disabled()
