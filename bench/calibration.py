@@ -107,9 +107,10 @@ def run(quick: bool = False) -> list[Row]:
                                 json={"distance": 1.0, "measure": "truth"}).raise_for_status()
                     state, _ = wait_state(client, "done", 120.0)
                     wheel = state["wheel_check"]
+                    suggested = wheel["left"]["suggested"]
                     rows.append(Row("wheel check: left encoder / its setting",
                                     wheel["left"]["ratio"], "ratio",
-                                    f"×2 counted where ×4 was set; set {wheel['left']['suggested']}"))
+                                    f"×2 counted where ×4 was set; set {suggested}"))
                     power_cycle(client, url)
                 before, repeats = squares(client, side, runs)
                 result = before["result"]

@@ -37,7 +37,8 @@ def write_profiles(tmp_path: Path, *, wrong_left_ticks: bool) -> tuple[Path, Pat
     """(profile, demo profile): the demo's profile (left ticks set ×4 if asked), the physics."""
     text = DEMO_PROFILE_PATH.read_text()
     if wrong_left_ticks:
-        text = text.replace("ticks_per_revolution_left = 38300", "ticks_per_revolution_left = 76600")
+        text = text.replace("ticks_per_revolution_left = 38300",
+                            "ticks_per_revolution_left = 76600")
     profile = tmp_path / "robot.toml"
     profile.write_text(text)
     physics = tmp_path / "physics.toml"
