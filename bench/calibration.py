@@ -54,8 +54,9 @@ def wait_state(client: httpx.Client, until: str, timeout: float) -> tuple[dict[s
 def back_to_run(client: httpx.Client) -> None:
     """Run again (a stall may have let the board's watchdog stop it)."""
     for _ in range(40):
-        mode = client.get("/api/state").json()["mode"]
-        if mode == "run":
+        state = client.get("/api/state").json()
+        mode = state["mode"]
+        if mode == "run" and not state["link"]["stalled"]:
             return
         if mode == "emergency":
             client.post("/api/emergency", json={"active": False})

@@ -114,6 +114,7 @@ class Calibration:
             raise CalibrationRefused('"measure": "truth" needs the demo (there is no ground '
                                      'truth on a real robot): use "operator"')
         self.runner._refuse_if_unsafe()
+        self._refuse_if_stalled()
         self.kind, self.measure, self.side, self.runs = kind, measure, side, runs
         self.geometry = self.host_geometry()
         self.result, self.reason = None, None
@@ -135,6 +136,7 @@ class Calibration:
         if self.step not in (Step.READY, Step.RUN_FAILED):
             raise CalibrationRefused(f"nothing to start: the procedure is {self.step.value}")
         self.runner._refuse_if_unsafe()
+        self._refuse_if_stalled()
         self._drive_next()
 
     def abandon(self, reason: str = "abandoned by the operator") -> bool:
@@ -212,6 +214,11 @@ class Calibration:
                 "board_has_it": board == robot, "note": RESET_NOTE}
 
     # ---- internals ----
+
+    def _refuse_if_stalled(self) -> None:
+        if self.controller.link.stats.stalled:
+            raise CalibrationRefused("the board has stopped answering (the link is stalled): "
+                                     "wait until it answers again")
 
     def _current(self) -> Run | None:
         return next((r for r in self.runs if r.state is not RunState.MEASURED), None)

@@ -76,10 +76,13 @@ def finish(client: TestClient, timeout: float, until: str = "done") -> dict[str,
             return state
         if state["state"] == "run_failed":
             print("repeating:", state["reason"])
-            repeats += 1
-            assert repeats <= 3, state["reason"]
             back_to_run(client)
-            assert client.post("/api/calibration/next").status_code == 202
+            answer = client.post("/api/calibration/next")
+            if answer.status_code == 202:
+                repeats += 1
+                assert repeats <= 8, state["reason"]
+            else:  # the link stalled again meanwhile: try once more
+                assert answer.status_code == 409, answer.text
         assert state["state"] in ("driving", "awaiting_measurement", "run_failed"), state
         time.sleep(0.2)
     pytest.fail(f"calibration not done after {timeout} s: {state}")
@@ -92,8 +95,8 @@ def back_to_run(client: TestClient) -> None:
         client.post("/api/emergency", json={"active": False})
     if client.get("/api/state").json()["mode"] != "run":
         client.post("/api/mode", json={"mode": "run"})
-    wait_for(lambda: client.get("/api/state").json()["mode"] == "run", timeout=10,
-             what="Run again")
+    wait_for(lambda: (state := client.get("/api/state").json())["mode"] == "run"
+             and not state["link"]["stalled"], timeout=20, what="Run again, the link answering")
 
 
 def post_raw(client: TestClient, path: str, body: str) -> Any:
