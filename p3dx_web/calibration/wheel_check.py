@@ -21,8 +21,8 @@ MODE_FACTORS = (0.5, 2.0)
 """The encoder-mode mismatches of the real board: ×2 counted where ×4 was set, and back."""
 MATCH = (0.8, 1.25)
 """A measured/configured ratio in here is the right mode (UMBmark fixes the rest)."""
-SNAP = 0.25
-"""A ratio within 25 % of 0.5 or 2 is a mode mismatch."""
+SNAP = 0.2
+"""A ratio within 20 % of 0.5 or 2 is a mode mismatch."""
 
 
 @dataclass(frozen=True)
