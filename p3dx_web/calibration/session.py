@@ -285,11 +285,10 @@ class Calibration:
         if run.direction == "straight":
             assert self.geometry is not None and run.ticks is not None
             verdict = check(run.ticks, (x, y), self.geometry, self.side)
-            run.measured = (x, y)
-            run.state = RunState.MEASURED
-            self.wheel = verdict
             if verdict.mismatch:
-                self._fix_wheels(verdict)
+                self._fix_wheels(verdict)  # OSError: the profile file, nothing changed
+            run.measured, run.state = (x, y), RunState.MEASURED
+            self.wheel = verdict
             self._done()
             return
         assert run.odometry is not None

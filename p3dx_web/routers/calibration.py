@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import PlainTextResponse
 from pydantic import Field
@@ -87,6 +87,8 @@ async def measurement(body: Measurement, calibration: Procedure) -> dict[str, An
         calibration.measurement(body.x, body.y)
     except ValueError as exc:
         raise unprocessable("x", [body.x, body.y], str(exc)) from exc
+    except OSError as exc:  # the wheel check's correction could not be written: not taken
+        raise HTTPException(409, f"not taken: the profile could not be written ({exc})") from exc
     return calibration.status()
 
 
@@ -110,8 +112,10 @@ async def apply(calibration: Procedure) -> dict[str, Any]:
     its next reset (written back to --profile when one was given)."""
     try:
         calibration.apply()
-    except (OSError, ValueError) as exc:
+    except ValueError as exc:
         raise unprocessable("profile", None, f"not applied: {exc}") from exc
+    except OSError as exc:
+        raise HTTPException(409, f"not applied: the profile could not be written ({exc})") from exc
     return calibration.status()
 
 
