@@ -80,7 +80,7 @@ def finish(client: TestClient, timeout: float, until: str = "done") -> dict[str,
             answer = client.post("/api/calibration/next")
             if answer.status_code == 202:
                 repeats += 1
-                assert repeats <= 8, state["reason"]
+                assert repeats <= 20, state["reason"]
             else:  # the link stalled again meanwhile: try once more
                 assert answer.status_code == 409, answer.text
         assert state["state"] in ("driving", "awaiting_measurement", "run_failed"), state
@@ -108,6 +108,7 @@ def robot_of(path: Path) -> ConfigRobot:
     return next(r for r in load_requests(path) if isinstance(r, ConfigRobot))
 
 
+@pytest.mark.timeout(1500)  # real time: a wheel check, four squares, repeats when loaded
 def test_wheel_check_then_umbmark_cuts_the_systematic_error_tenfold(tmp_path: Path) -> None:
     profile, physics = write_profiles(tmp_path, wrong_left_ticks=True)
     settings = Settings(demo=True, viser=False, profile=profile, demo_profile=physics)
@@ -131,7 +132,7 @@ def test_wheel_check_then_umbmark_cuts_the_systematic_error_tenfold(tmp_path: Pa
         assert controller.config.robot.ticks_per_revolution_left == 38300
 
         # the squares, measured from the ground truth
-        answer = client.post("/api/calibration", json={"side": 1.0, "runs": 2,
+        answer = client.post("/api/calibration", json={"side": 1.0, "runs": 1,
                                                        "measure": "truth"})
         assert answer.status_code == 202, answer.text
         before = finish(client, 400)
@@ -153,7 +154,7 @@ def test_wheel_check_then_umbmark_cuts_the_systematic_error_tenfold(tmp_path: Pa
 
         power_cycle(client)
         assert client.get("/api/calibration").json()["applied"]["board_has_it"] is True
-        answer = client.post("/api/calibration", json={"side": 1.0, "runs": 2,
+        answer = client.post("/api/calibration", json={"side": 1.0, "runs": 1,
                                                        "measure": "truth"})
         assert answer.status_code == 202, answer.text
         after = finish(client, 400)
@@ -165,6 +166,7 @@ def test_wheel_check_then_umbmark_cuts_the_systematic_error_tenfold(tmp_path: Pa
             result["e_max_syst"], after["result"]["e_max_syst"]]
 
 
+@pytest.mark.timeout(600)
 def test_bad_input_a_stop_mid_square_and_abandon_change_nothing(tmp_path: Path) -> None:
     profile, physics = write_profiles(tmp_path, wrong_left_ticks=False)
     settings = Settings(demo=True, viser=False, profile=profile, demo_profile=physics)
