@@ -35,6 +35,8 @@ SQUARE_LINEAR, SQUARE_ANGULAR = 0.4, 1.0
 CHECK_LINEAR = 0.2
 """m/s for the wheel check: a 2:1 mismatch drives one wheel at twice this."""
 POLL = 0.05
+MAX_ATTEMPTS = 10
+"""Times a run measured from the truth is driven again by itself for lost answers."""
 REST_WAIT = 0.3
 """s to let the robot stand still after the last leg before its end is read."""
 RESET_NOTE = ("The host uses the new geometry at once. The board takes Config_Robot only in "
@@ -247,6 +249,7 @@ class Calibration:
             self._fail(run, "no odometry yet")
             return
         run.begin(pose, self._truth(), self._ticks())
+        gaps = self._gaps()
         if run.direction == "straight":
             limits = self.limits.tighter(CHECK_LINEAR, SQUARE_ANGULAR)
             legs = straight_leg(self.side, limits)
@@ -272,6 +275,14 @@ class Calibration:
         end = self._host_pose()
         assert end is not None
         run.finish(end, self._truth(), self._ticks())
+        run.extra["gaps"] = lost = self._gaps() - gaps
+        if lost > 0:  # their ticks are gone: the reckoner estimated, the run did not measure
+            self._fail(run, f"{lost} status answer{'s' if lost > 1 else ''} lost during the "
+                            "run (their ticks are gone, the odometry bridged them): drive it "
+                            "again")
+            if self.measure == "truth" and run.attempts < MAX_ATTEMPTS:
+                self._drive_next()  # unattended: the robot is at rest, nothing else is wrong
+            return
         self.step = Step.AWAITING
         if self.measure == "truth" and run.truth is not None:
             self._take(run, run.truth)
@@ -348,6 +359,10 @@ class Calibration:
             return None
         pose = message["pose"]
         return Pose(pose["x"], pose["y"], pose.get("theta_unwrapped", pose["theta"]))
+
+    def _gaps(self) -> int:
+        """Status answers lost so far (their ticks are gone; the reckoner bridged them)."""
+        return self.controller.odometry.lost_total
 
     def _truth(self) -> Pose | None:
         return None if self.truth_source is None else self.truth_source()

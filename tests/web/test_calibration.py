@@ -140,8 +140,10 @@ def test_wheel_check_then_umbmark_cuts_the_systematic_error_tenfold(tmp_path: Pa
         print("before:", {k: result[k] for k in ("e_max_syst", "alpha", "beta", "e_d", "e_b")},
               "repeats", before["repeats"])
         assert result["alpha"] > 0 and result["beta"] > 0  # wider baseline, larger right wheel
+        print("runs:", [(r["direction"], r["error"], r.get("gaps")) for r in before["runs"]])
         assert result["e_b"] == pytest.approx(1.05, abs=0.01)
         assert result["e_d"] == pytest.approx(1.01, abs=0.004)
+        assert all(r["gaps"] == 0 for r in before["runs"])  # runs with lost answers redone
         applied = client.post("/api/calibration/apply")
         assert applied.status_code == 200, applied.text
         corrected = controller.odometry.reckoner.latest_geometry
@@ -158,6 +160,7 @@ def test_wheel_check_then_umbmark_cuts_the_systematic_error_tenfold(tmp_path: Pa
                                                        "measure": "truth"})
         assert answer.status_code == 202, answer.text
         after = finish(client, 400)
+        print("runs:", [(r["direction"], r["error"], r.get("gaps")) for r in after["runs"]])
         ratio = after["result"]["e_max_syst"] / result["e_max_syst"]
         print(f"E_max,syst before {result['e_max_syst']:.4f} m, after "
               f"{after['result']['e_max_syst']:.4f} m: ratio {ratio:.3f}")
