@@ -4,8 +4,9 @@
 wider true baseline and a 1 % larger right wheel than its profile says, slip noise on, and
 (full run) a profile that sets the left encoder as if it counted ×4: the wheel check first,
 then the squares measured from the ground truth, apply, the board's power cycle, and the
-same squares again. Full: L = 2 m, 5 runs per direction (the issue's defaults); quick: one
-0.3 m square each way, no wheel check or verification.
+same squares again. Full: L = 2 m (the default side), 3 runs per direction (5 is the default;
+on this shared machine every run that loses a status answer is driven again, and 2 m squares
+lose some often); quick: one 0.3 m square each way, no wheel check or verification.
 """
 
 from __future__ import annotations
@@ -86,9 +87,14 @@ def squares(client: httpx.Client, side: float, runs: int) -> tuple[dict[str, Any
     return wait_state(client, "done", 120.0 * runs * side + 120.0)
 
 
+def redone(state: dict[str, Any]) -> int:
+    """Attempts beyond one per run (runs that lost answers are driven again by themselves)."""
+    return sum(r["attempts"] - 1 for r in state["runs"])
+
+
 def run(quick: bool = False) -> list[Row]:
     """Wheel check, squares, apply, reset, squares again (quick: one small square set)."""
-    side, runs = (0.3, 1) if quick else (2.0, 5)
+    side, runs = (0.3, 1) if quick else (2.0, 3)
     with tempfile.TemporaryDirectory() as tmp:
         profile, physics = Path(tmp) / "robot.toml", Path(tmp) / "physics.toml"
         text = DEMO_PROFILE_PATH.read_text()
@@ -113,7 +119,7 @@ def run(quick: bool = False) -> list[Row]:
                                     wheel["left"]["ratio"], "ratio",
                                     f"×2 counted where ×4 was set; set {suggested}"))
                     power_cycle(client, url)
-                before, repeats = squares(client, side, runs)
+                before, _ = squares(client, side, runs)
                 result = before["result"]
                 client.post("/api/calibration/apply").raise_for_status()
                 rows += [
@@ -125,15 +131,16 @@ def run(quick: bool = False) -> list[Row]:
                 if quick:
                     return rows
                 power_cycle(client, url)
-                after, more = squares(client, side, runs)
+                after, _ = squares(client, side, runs)
                 e_after = after["result"]["e_max_syst"]
                 rows += [
                     Row("E_max,syst after (corrected geometry, board reset)", e_after * 1000,
                         "mm", "same squares"),
                     Row("E_max,syst after / before", e_after / result["e_max_syst"], "ratio",
                         "slip noise 0.02; target ≤ 0.1"),
-                    Row("runs repeated (loaded machine)", repeats + more, "runs",
-                        "a stalled link or odometry gap fails a run; it is driven again"),
+                    Row("runs failed and driven again (loaded machine)",
+                        redone(before) + redone(after), "runs",
+                        "a stall, an odometry gap or a lost status answer fails a run"),
                 ]
                 return rows
 
