@@ -4,7 +4,7 @@
 wider true baseline and a 1 % larger right wheel than its profile says, slip noise on, and
 (full run) a profile that sets the left encoder as if it counted ×4: the wheel check first,
 then the squares measured from the ground truth, apply, the board's power cycle, and the
-same squares again. Full: L = 2 m (the default side), 3 runs per direction (5 is the default;
+same squares again. Full: L = 2 m (the default side), 2 runs per direction (5 is the default;
 on this shared machine every run that loses a status answer is driven again, and 2 m squares
 lose some often); quick: one 0.3 m square each way, no wheel check or verification.
 """
@@ -43,7 +43,7 @@ def wait_state(client: httpx.Client, until: str, timeout: float) -> tuple[dict[s
             return state, repeats
         if state["state"] == "run_failed":
             repeats += 1
-            if repeats > 10:
+            if repeats > 60:
                 raise RuntimeError(f"bench: calibration keeps failing: {state['reason']}")
             print(f"bench: calibration: repeating ({state['reason']})", file=sys.stderr)
             back_to_run(client)
@@ -84,7 +84,7 @@ def squares(client: httpx.Client, side: float, runs: int) -> tuple[dict[str, Any
     answer = client.post("/api/calibration", json={"side": side, "runs": runs,
                                                    "measure": "truth"})
     answer.raise_for_status()
-    return wait_state(client, "done", 120.0 * runs * side + 120.0)
+    return wait_state(client, "done", 600.0 * runs * side + 300.0)
 
 
 def redone(state: dict[str, Any]) -> int:
@@ -94,7 +94,7 @@ def redone(state: dict[str, Any]) -> int:
 
 def run(quick: bool = False) -> list[Row]:
     """Wheel check, squares, apply, reset, squares again (quick: one small square set)."""
-    side, runs = (0.3, 1) if quick else (2.0, 3)
+    side, runs = (0.3, 1) if quick else (2.0, 2)
     with tempfile.TemporaryDirectory() as tmp:
         profile, physics = Path(tmp) / "robot.toml", Path(tmp) / "physics.toml"
         text = DEMO_PROFILE_PATH.read_text()

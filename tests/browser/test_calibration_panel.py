@@ -2,12 +2,27 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 from playwright.sync_api import Page
 
 from tests.browser.browser_support import Server, wait_until
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(900)]
+
+
+def back_to_run(server: Server) -> None:
+    """Run again after a failed run (a stall may have let the board's watchdog stop it)."""
+    for _ in range(40):
+        state = server.state()
+        if state["mode"] == "run" and not state["link"]["stalled"]:
+            return
+        if state["mode"] == "emergency" or state["emergency"]["latched"]:
+            server.post("/api/emergency", {"active": False})
+        elif state["mode"] != "run":
+            server.post("/api/mode", {"mode": "run"})
+        time.sleep(0.25)
 
 
 def test_the_wizard_drives_squares_shows_the_result_and_applies(driving: Page,
@@ -22,11 +37,16 @@ def test_the_wizard_drives_squares_shows_the_result_and_applies(driving: Page,
                "the squares started")
     assert "keep clear" in page.get_by_test_id("cal-step").text_content()
     assert page.get_by_test_id("cal-abandon").is_visible()
-    state = wait_until(lambda: (s := server.get("/api/calibration"))["state"]
-                       in ("done", "run_failed") and s, 120, "the squares driven")
-    if state["state"] == "run_failed":
-        pytest.skip(f"the loaded machine failed a run ({state['reason']}); the wire tests "
-                    "cover repeating it")
+    for _ in range(10):  # a run the loaded machine failed is driven again from the page
+        state = wait_until(lambda: (s := server.get("/api/calibration"))["state"]
+                           in ("done", "run_failed") and s, 120, "the squares driven")
+        if state["state"] == "done":
+            break
+        back_to_run(server)
+        page.get_by_test_id("cal-next").click()
+        wait_until(lambda: server.get("/api/calibration")["state"] != "run_failed", 10,
+                   "Next run drives it again")
+    assert state["state"] == "done", state
     page.get_by_test_id("cal-result").wait_for(state="visible", timeout=10_000)
     emax = page.get_by_test_id("cal-emax").text_content()
     assert emax == f"{state['result']['e_max_syst']:.4f} m"
