@@ -125,8 +125,8 @@ def run(quick: bool = False) -> list[Row]:
                 rows += [
                     Row(f"E_max,syst before (L = {side:g} m, {runs} runs each way)",
                         result["e_max_syst"] * 1000, "mm", "configured geometry"),
-                    Row("estimated E_b (true 1.05)", result["e_b"], "", ""),
-                    Row("estimated E_d (true 1.01)", result["e_d"], "", ""),
+                    Row("estimated E_b (true 1.05)", result["e_b"], "ratio", "baseline scale"),
+                    Row("estimated E_d (true 1.01)", result["e_d"], "ratio", "D_R / D_L"),
                 ]
                 if quick:
                     return rows
