@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import importlib.util
 import io
 import logging
 import sys
@@ -11,15 +12,19 @@ from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI
+from fastapi import APIRouter, FastAPI
+from fastapi.responses import JSONResponse
+from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 
 from protocol import DEFAULT_ROBOT
 
 from . import __version__
 from .access import AccessMiddleware, AccessPolicy
+from .addresses import PortInUse
 from .calibration.wiring import make_calibration
 from .deps import EXCEPTION_HANDLERS
+from .docs import API_DESCRIPTION, TAGS, install_docs
 from .link import RobotLink
 from .motion_runner import MotionRunner
 from .odometry import HostOdometry, TruthFrame, repeats_counts
@@ -31,7 +36,7 @@ from .profile import (
     load_requests,
 )
 from .robot import RobotController
-from .routers import calibration, config, control, demo, motion, odometry, state
+from .routers import calibration, config, control, demo, motion, odometry, recording, replay, state
 from .scene_listener import SceneListener
 from .settings import Settings
 from .ws import OdometryFanout, TeleopHub
@@ -61,6 +66,10 @@ def install_access(app: FastAPI, settings: Settings) -> None:
     upgrades, before any handler runs.
     """
     policy = AccessPolicy.build(settings.token, settings.private, settings.allow_origin)
+    if settings.replay is not None:  # inside the access check: 409 only for allowed callers
+        from .routers.replay import ReplayGuard
+
+        app.add_middleware(ReplayGuard)
     app.add_middleware(AccessMiddleware, policy=policy)
 
 
@@ -74,23 +83,55 @@ def create_app(settings: Settings) -> FastAPI:
             yield
 
     app = FastAPI(title="p3dx-web", version=__version__, lifespan=lifespan,
-                  description="Pioneer-3DX dashboard and teleoperation API (SI units, REP-103).")
+                  description=API_DESCRIPTION, openapi_tags=TAGS, docs_url=None, redoc_url=None)
     app.state.settings = settings
+    app.state.startup_error = None
     for exc_type, handler in EXCEPTION_HANDLERS.items():
         app.add_exception_handler(exc_type, handler)
     install_access(app, settings)
     app.include_router(state.router)
     app.include_router(config.router)
     app.include_router(control.router)
-    app.include_router(demo.router)
-    app.include_router(motion.router)
     app.include_router(odometry.router)
+    app.include_router(demo.router)
+    app.include_router(recording.router)
+    app.include_router(replay.router)
+    app.include_router(motion.router)
     app.include_router(calibration.router)
     app.include_router(ws_router)
+    install_docs(app)
+    install_method_not_allowed(app, [state.router, config.router, control.router])
     page = static_dir()
     if page is not None:
         app.mount("/", StaticFiles(directory=page, html=True), name="static")
     return app
+
+
+HTTP_METHODS = ("GET", "POST", "PUT", "PATCH", "DELETE")
+
+
+def install_method_not_allowed(app: FastAPI, routers: list[APIRouter]) -> None:
+    """405 with `Allow` for a known path asked with another method (the page's mount at `/`
+    would otherwise answer 404 for, say, GET /api/mode)."""
+    allowed: dict[str, set[str]] = {}
+    for router in routers:
+        for route in router.routes:
+            if isinstance(route, APIRoute) and route.methods:
+                allowed.setdefault(route.path, set()).update(route.methods)
+    for path, methods in allowed.items():
+        others = [m for m in HTTP_METHODS if m not in methods]
+        if others:
+            app.add_api_route(path, _not_allowed(sorted(methods)), methods=others,
+                              include_in_schema=False)
+
+
+def _not_allowed(methods: list[str]) -> Any:
+    allow = ", ".join(methods)
+
+    async def not_allowed() -> JSONResponse:
+        return JSONResponse({"detail": f"method not allowed here; use {allow}"},
+                            status_code=405, headers={"Allow": allow})
+    return not_allowed
 
 
 async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitStack) -> None:
@@ -100,20 +141,24 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     profile = load_requests(profile_path) if profile_path else []
     app.state.emulator = None
     app.state.truth_frame = None
+    app.state.replay = None
+    if settings.replay is not None:
+        await _start_replay(app, settings, stack)
+        return
     timeout = settings.transaction_timeout
-    control_hz, repeated_counts = settings.control_hz, settings.repeated_counts
+    control_hz, repeated_counts = settings.control_hz, settings.counts_repeat
     if settings.demo:
         from emulator import Emulator, EmulatorConfig
         from emulator.transport import serve_pty
 
         sys.setswitchinterval(min(sys.getswitchinterval(), DEMO_SWITCH_INTERVAL))
         timeout = max(timeout, DEMO_TRANSACTION_TIMEOUT)
+        # The demo's board runs the firmware the server is told about (stock by default), with
+        # the physics of --demo-profile if given.
         if settings.demo_profile:
             check_demo_profile(settings.demo_profile)
-        # The demo's board runs the firmware the server is told about (stock by default).
-        board = EmulatorConfig(firmware=settings.firmware)
-        physics = (EmulatorConfig.from_mapping(load_emulator_values(settings.demo_profile), board)
-                   if settings.demo_profile else board)
+        values = load_emulator_values(settings.demo_profile) if settings.demo_profile else {}
+        physics = EmulatorConfig.from_mapping({**values, "firmware": settings.firmware})
         control_hz = physics.control_hz  # the demo knows its board's rate exactly
         repeated_counts = repeats_counts(physics)
         handle = serve_pty(Emulator(physics), baud=115200)
@@ -124,8 +169,8 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     link = RobotLink(url, poll_hz=settings.poll_hz, crc=settings.crc,
                      transaction_timeout=timeout, profile=profile)
     host_odometry = HostOdometry(DEFAULT_ROBOT, control_hz=control_hz,
-                            repeated_counts=repeated_counts,
-                            errors=load_error_model(profile_path))
+                                 repeated_counts=repeated_counts,
+                                 errors=load_error_model(profile_path))
     controller = RobotController(settings, link, asyncio.get_running_loop(), odometry=host_odometry)
     app.state.controller = controller
     stack.callback(controller.bus.stop)  # outputs stop after the link (registered later)
@@ -140,10 +185,78 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)
+    await _start_recording(app, settings, controller, stack)
+    await _start_foxglove(app, settings, controller, stack)
     # Started last, so it stops first: zero the robot and close the port, then stop viser,
     # then the emulator.
     link.start()
     stack.callback(link.close)
+
+
+async def _start_replay(app: FastAPI, settings: Settings,
+                        stack: contextlib.AsyncExitStack) -> None:
+    """A recording instead of a robot: a link never started, the player as its observer's
+    source, the same outputs (WS, scene) as live."""
+    from .recording.replay import Player
+
+    assert settings.replay is not None
+    link = RobotLink(f"replay:{settings.replay.name}", poll_hz=settings.poll_hz)
+    controller = RobotController(settings, link, asyncio.get_running_loop())
+    app.state.controller = controller
+    app.state.recording = None
+    stack.callback(controller.bus.stop)
+    app.state.odometry_fanout = OdometryFanout()
+    app.state.teleop = TeleopHub(controller)
+    controller.bus.add_listener(app.state.odometry_fanout)
+    controller.bus.add_listener(app.state.teleop)
+    app.state.viser_url = None
+    if settings.viser:
+        await _start_viser(app, settings, controller, stack)
+    link.connected = True  # the recording's link: the mode comes from its exchanges
+    player = await asyncio.to_thread(Player, settings.replay, controller,
+                                     speed=settings.replay_speed, tracker=link.tracker,
+                                     on_state=controller.on_state,
+                                     on_restart=controller.expect_first_status)
+    controller.on_state()
+    app.state.replay = player
+    player.begin()
+    stack.callback(player.close)
+
+
+async def _start_recording(app: FastAPI, settings: Settings, controller: RobotController,
+                           stack: contextlib.AsyncExitStack) -> None:
+    """Recording to MCAP (issue 16), when the record extra is installed; it stops after the
+    link, so the shutdown's zero is in the file."""
+    app.state.recording = None
+    try:
+        from .recording.service import install
+    except ImportError:
+        if settings.record:
+            raise RuntimeError("recording needs the record extra: "
+                               "pip install 'p3dx-web[record]'") from None
+        return
+    app.state.recording = await install(app, settings, controller, stack)
+
+
+async def _start_foxglove(app: FastAPI, settings: Settings, controller: RobotController,
+                          stack: contextlib.AsyncExitStack) -> None:
+    """Foxglove live on its own port, behind the access layer (needs foxglove-sdk)."""
+    app.state.foxglove = None
+    app.state.foxglove_url = None
+    if not settings.foxglove:
+        return
+    if importlib.util.find_spec("foxglove") is None:
+        log.warning("Foxglove live needs the record extra (pip install 'p3dx-web[record]'); "
+                    "not serving it")
+        return
+    from .addresses import PortInUse
+    from .foxglove.endpoint import start_foxglove
+
+    try:
+        await start_foxglove(app, settings, controller, stack)
+    except PortInUse as exc:  # taken since the CLI's check: one line, not a traceback
+        app.state.startup_error = exc
+        raise
 
 
 def _quiet_viser(host: str, port: int) -> Any:
@@ -164,6 +277,11 @@ async def _start_viser(app: FastAPI, settings: Settings, controller: RobotContro
                        stack: contextlib.AsyncExitStack) -> None:
     """The 3D scene: a viser server on the API's host, a RobotScene following odometry."""
     server = await asyncio.to_thread(_quiet_viser, settings.host, settings.viser_port)
+    if settings.viser_port not in (0, server.get_port()):
+        # viser takes the next free port by itself; the operator asked for this one.
+        _quiet_stop(server)
+        app.state.startup_error = PortInUse(settings.host, settings.viser_port, "--viser-port")
+        raise app.state.startup_error
     stack.callback(_quiet_stop, server)
     # A wildcard host stays in the URL: the page puts its own host name in its place, so a
     # LAN browser embeds the scene from the machine it reached, not from its own loopback.

@@ -20,6 +20,7 @@ TELEOP = "teleop"
 MOTION = "motion"
 """A motion the server runs itself (`motion_runner`): below teleop, above REST."""
 REST = "rest"
+FOXGLOVE = "foxglove"
 
 
 @dataclass(frozen=True, slots=True)

@@ -36,7 +36,7 @@ from protocol import (
 )
 
 from . import events
-from .command import MOTION, REST, TELEOP, CommandArbiter, SourceSpec, Twist
+from .command import FOXGLOVE, MOTION, REST, TELEOP, CommandArbiter, SourceSpec, Twist
 from .events import EventBus
 from .firmware_guard import BoardHealth
 from .followups import MAY_DRIVE_IN_CONFIG
@@ -82,7 +82,8 @@ class RobotController:
         self._lock = threading.Lock()
         timeout = settings.command_timeout
         self.arbiter = CommandArbiter(
-            {TELEOP: SourceSpec(10, timeout), MOTION: SourceSpec(7, timeout),
+            {TELEOP: SourceSpec(10, timeout), FOXGLOVE: SourceSpec(9, timeout),
+             MOTION: SourceSpec(7, timeout),
              REST: SourceSpec(5, timeout)},
             max_linear=settings.max_linear,
             max_angular=settings.max_angular,
@@ -99,7 +100,7 @@ class RobotController:
         """The current or last motion in short (`MotionRunner.summary`), on every odometry."""
         self.odometry = odometry or HostOdometry(
             DEFAULT_ROBOT, control_hz=settings.control_hz,
-            repeated_counts=settings.repeated_counts)
+            repeated_counts=settings.counts_repeat)
         """The host's pose estimate: the one pose every output shows (`odometry.py`)."""
         self.latch_source: str | None = None
         self._latches = 0
@@ -231,6 +232,11 @@ class RobotController:
         self.bus.publish(events.LinkNotice(stamp, {"kind": kind, "message": message,
                                                    "stamp": stamp}))
 
+    def expect_first_status(self, fresh: bool) -> None:
+        """Whether the next status is the first after a link-up (its delta_millis dropped);
+        a replay says so when it starts over."""
+        self._first_status = fresh
+
     async def power_cycle(self, power_cycle: Callable[[], object]) -> None:
         """Power-cycle the (emulated) board on the link thread; the link then re-learns it."""
         def action() -> None:
@@ -294,7 +300,7 @@ class RobotController:
     def on_state(self) -> None:
         """The link came up, went down, or the mode changed: zero, and tell the outputs."""
         if not self.link.connected or self.link.mode is not RobotMode.RUN:
-            self.odometry.on_link_up()  # the next status starts afresh (delta_millis unknown)
+            self._odometry_continuity(self.mode)
             with self._lock:
                 self.arbiter.clear()  # nothing resumes by itself after this
                 self.arbiter.mark_zero_pending()
@@ -316,6 +322,15 @@ class RobotController:
             previous, self._seen_mode = self._seen_mode, mode
             self.bus.publish(events.ModeChanged(stamp, mode.value, previous.value))
         self.bus.publish(events.StateChanged(stamp))
+
+    def _odometry_continuity(self, mode: RobotMode) -> None:
+        """What the next status answer continues from, by what the server lost sight of."""
+        if mode is RobotMode.CONFIG:
+            self.odometry.on_link_up()  # ModeChange_Run restarts the counts; ms are unknown
+        elif mode is RobotMode.UNKNOWN:
+            # down or stalled: answers may be gone; the board's pose bridges them (a board
+            # that was reset meanwhile goes through Config, and on_link_up wins)
+            self.odometry.on_lost(exchange=False)
 
     def on_unsolicited(self, event: LinkEvent) -> None:
         """The fault pin stopped the motors for good, a UART error for one control tick only

@@ -13,6 +13,11 @@ HARDWARE_MAX_LINEAR = 1.2
 HARDWARE_MAX_ANGULAR = 5.2
 """rad/s: about 300 °/s, the Pioneer-3DX's fastest turn."""
 
+DEFAULT_RECORD_MAX_BYTES = 128 << 20
+"""bytes: a recording rotates to a new file past this size (or past record_max_seconds)."""
+DEFAULT_RECORD_QUOTA_BYTES = 2 << 30
+"""bytes: the recordings directory's total; the oldest files are deleted beyond it."""
+
 
 class Settings(BaseSettings):
     """Everything the server needs to start; every field is also `P3DX_<NAME>` in the env."""
@@ -34,8 +39,9 @@ class Settings(BaseSettings):
     """With demo: a TOML whose `[emulator]` table is the emulated robot's physics."""
     control_hz: float = Field(96e6 / 65536, gt=0.0, allow_inf_nan=False)
     """Hz: the board's real control-loop rate (firmware.md), for the tick correction."""
-    repeated_counts: bool = True
-    """The firmware repeats each status's partial counts (stock firmware); false when fixed."""
+    repeated_counts: bool | None = None
+    """The firmware repeats each status's partial counts (firmware.md item 5); unset: as
+    `firmware` says (stock: yes, fixed: no)."""
     command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
     transaction_timeout: float = Field(0.05, gt=0.0, le=1.0, allow_inf_nan=False)
     max_linear: float = Field(0.75, gt=0.0, allow_inf_nan=False)
@@ -46,6 +52,27 @@ class Settings(BaseSettings):
     token: str | None = None
     private: bool = False
     allow_origin: list[str] = Field(default_factory=list)
+    foxglove: bool = True
+    """Serve Foxglove live on foxglove_port (needs the record extra: foxglove-sdk)."""
+    foxglove_port: int = Field(8765, ge=0, le=65535)
+    foxglove_control: bool = False
+    """Let allowed Foxglove connections drive, call services and set parameters."""
+    record: bool = False
+    """Record from start-up (the CLI's `--record DIR` sets this and record_dir)."""
+    record_dir: Path = Path("recordings")
+    record_max_bytes: int = Field(DEFAULT_RECORD_MAX_BYTES, ge=1 << 20)
+    record_max_seconds: float = Field(3600.0, gt=0.0, allow_inf_nan=False)
+    record_quota_bytes: int = Field(DEFAULT_RECORD_QUOTA_BYTES, ge=1 << 20)
+    replay: Path | None = None
+    """Serve a recording instead of a robot (read-only)."""
+    replay_speed: float = Field(1.0, gt=0.0, le=100.0, allow_inf_nan=False)
+
+    @property
+    def counts_repeat(self) -> bool:
+        """Whether the reckoner corrects for repeated partial counts on this board."""
+        if self.repeated_counts is not None:
+            return self.repeated_counts
+        return self.firmware == "stock"
 
     @model_validator(mode="after")
     def _within_hardware(self) -> Self:
@@ -59,5 +86,10 @@ class Settings(BaseSettings):
             raise ValueError(
                 f"max_angular {self.max_angular} rad/s is above the Pioneer-3DX's "
                 f"{HARDWARE_MAX_ANGULAR} rad/s"
+            )
+        if self.record_quota_bytes < self.record_max_bytes:
+            raise ValueError(
+                f"record_quota_bytes {self.record_quota_bytes} is below record_max_bytes "
+                f"{self.record_max_bytes}: one file would not fit"
             )
         return self

@@ -41,7 +41,9 @@ class Measurement(Strict):
 
 def get_calibration(request: Request) -> Calibration:
     """The app's calibration procedure (made in the lifespan)."""
-    calibration: Calibration = request.app.state.calibration
+    calibration: Calibration | None = getattr(request.app.state, "calibration", None)
+    if calibration is None:  # a replay has no robot to calibrate
+        raise HTTPException(404, "no robot to calibrate (this server replays a recording)")
     return calibration
 
 

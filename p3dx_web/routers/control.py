@@ -8,17 +8,16 @@ from fastapi import APIRouter
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from protocol import ModeChangeConfig, ModeChangeRun
+from protocol import Result
 
+from .. import actions
 from ..command import REST
 from ..deps import AppSettings, Controller, ok_or_raise, result_body
-from ..firmware_guard import mode_change_refusal
-from ..robot import CommandRefused
 from ..schemas import (
     Command,
     EmergencyRequest,
+    ModeAnswer,
     ModeRequest,
-    ResultBody,
     VelocityAnswer,
     VelocityRequest,
 )
@@ -31,22 +30,21 @@ REFUSED: dict[int | str, dict[str, Any]] = {
 }
 
 
-@router.post("/mode", responses=REFUSED)
+@router.post("/mode", responses=REFUSED, response_model_exclude_none=True)
 async def set_mode(body: ModeRequest, controller: Controller,
-                   settings: AppSettings) -> ResultBody:
+                   settings: AppSettings) -> ModeAnswer:
     """ModeChange_Run (followed by SetVelocity(0, 0)) or ModeChange_Config.
 
+    Asking for the mode already in force succeeds at once and sends nothing (`note` says so).
     With the stock firmware (`--firmware stock`, the default) Run → Config is refused with
     409 before the wire: the board cannot leave Run without a reset (firmware.md, item 1).
     """
-    if controller.link.connected:
-        refusal = mode_change_refusal(settings.firmware, body.mode, controller.mode)
-        if refusal is not None:
-            raise CommandRefused(refusal)
-    request = ModeChangeRun() if body.mode == "run" else ModeChangeConfig()
-    answer = await controller.request(request)
+    answer = await actions.change_mode(controller, body.mode)
+    if answer is None:
+        return ModeAnswer(result=Result.Ok.name, code=int(Result.Ok),
+                          note=actions.already(body.mode))
     answer = ok_or_raise(answer, controller.health.needs_reset)
-    return ResultBody(**result_body(answer))  # type: ignore[arg-type]
+    return ModeAnswer(**result_body(answer))  # type: ignore[arg-type]
 
 
 @router.post("/emergency", responses=REFUSED, response_model=dict[str, Any])
@@ -56,9 +54,12 @@ async def emergency(body: EmergencyRequest, controller: Controller) -> Any:
     Latching always latches the server and answers 200: with the link down, `sent` is false,
     the result null, and Emergency_Begin goes out first when the link returns. Releasing needs
     the link. A release the firmware answers NotAvailable to (it was not in Emergency) still
-    releases the latch.
+    releases the latch; one that takes a board that left Run by itself back to Config is
+    stopped again (409, `detail` says why). `emergency.source`: `page:<client>` (a dashboard),
+    `api` (a REST client), `firmware` (the board's watchdog or button), or null.
     """
-    answer = await controller.emergency(body.active, "api")
+    source = f"page:{body.client}" if body.client else "api"
+    answer = await controller.emergency(body.active, source)
     if answer is None:
         return {"result": None, "code": None, "sent": False, "emergency":
                 controller.emergency_state(), "detail": (
@@ -66,8 +67,9 @@ async def emergency(body: EmergencyRequest, controller: Controller) -> Any:
                     "goes out first when the link returns")}
     out: dict[str, Any] = {**result_body(answer), "sent": True,
                            "emergency": controller.emergency_state()}
-    if not body.active and controller.arbiter.latched:  # latched again before it was done
-        out["detail"] = controller.health.needs_reset or "latched again meanwhile"
+    if not body.active and controller.arbiter.latched and controller.latch_source == "firmware":
+        # The server stopped it again itself: the release took it somewhere unsafe.
+        out["detail"] = controller.health.needs_reset
         return JSONResponse(out, status_code=409)
     return out
 
@@ -81,17 +83,17 @@ async def velocity(
     Beyond the server's limits → 422; outside Run or with the e-stop latched → 409 and
     nothing is sent. A higher-priority source (teleop) may be driving instead (`driving`).
     """
-    errors = []
-    if abs(body.linear) > settings.max_linear:
-        errors.append(("linear", settings.max_linear))
-    if abs(body.angular) > settings.max_angular:
-        errors.append(("angular", settings.max_angular))
+    errors = [
+        {"type": "less_than_equal", "loc": ("body", name), "input": value,
+         "ctx": {"le": limit},
+         "msg": f"|{name}| must be at most {limit} {unit} (the server's limit, --max-{name})"}
+        for name, value, limit, unit in (
+            ("linear", body.linear, settings.max_linear, "m/s"),
+            ("angular", body.angular, settings.max_angular, "rad/s"))
+        if abs(value) > limit
+    ]
     if errors:
-        raise RequestValidationError(
-            [{"type": "less_than_equal", "loc": ("body", name), "input": getattr(body, name),
-              "msg": f"|{name}| must be at most the server limit {limit}"}
-             for name, limit in errors]
-        )
+        raise RequestValidationError(errors)
     answer = ok_or_raise(await controller.command(REST, body.linear, body.angular))
     wire = controller.wire_command
     warning = controller.health.warning

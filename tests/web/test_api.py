@@ -134,7 +134,12 @@ def test_mode_run_is_followed_by_zero_velocity(client: TestClient, board: Emulat
     zero = sent(board, MessageType.Run_SetVelocity)[-1]
     assert (zero.linear, zero.angular) == (0.0, 0.0)
     assert client.get("/api/state").json()["mode"] == "run"
-    assert client.post("/api/mode", json={"mode": "run"}).status_code == 409
+    before = len(sent(board, MessageType.ModeChange_Run))
+    again = client.post("/api/mode", json={"mode": "run"})  # the mode in force: idempotent
+    assert again.status_code == 200
+    assert again.json() == {"result": "Ok", "code": 0,
+                            "note": "already in run mode; nothing sent"}
+    assert len(sent(board, MessageType.ModeChange_Run)) == before
 
 
 def test_velocity_outside_run_is_409_and_nothing_is_sent(
@@ -172,11 +177,13 @@ def test_forward_grows_x_and_a_left_turn_is_ccw(client: TestClient) -> None:
     assert odometry["frame_id"] == "odom" and odometry["child_frame_id"] == "base_link"
     drive(client, 0.0, 1.0, 1.0)
     turned = client.get("/api/odometry").json()
-    # The board turns left (CCW positive)...
-    assert turned["twist"]["angular"] > 0.3
+    # The board turns left (CCW positive): right wheel forward, left back (ticks since the
+    # last status; the reported speed is one control tick's, 0 on about a third of them)...
+    assert turned["ticks"]["right"] > 0 > turned["ticks"]["left"]
     # ...but its own heading moves only above ~7.3 rad/s (0.005 rad per 1465 Hz tick, firmware.md
-    # item 3), so the reported theta stays put; the quaternion follows whatever it reports.
-    assert abs(turned["pose"]["theta"]) < 0.05
+    # item 3), so the board's theta stays put; the server's pose, from the ticks, turns.
+    assert abs(turned["firmware"]["theta"]) < 0.05
+    assert turned["pose"]["theta"] > 0.3
     q = turned["pose"]["orientation"]
     assert q["z"] == pytest.approx(math.sin(turned["pose"]["theta"] / 2))
     assert q["w"] == pytest.approx(math.cos(turned["pose"]["theta"] / 2))
