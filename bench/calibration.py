@@ -103,7 +103,7 @@ def run(quick: bool = False) -> list[Row]:
                                 "ticks_per_revolution_left = 76600")
         profile.write_text(text)
         physics.write_text(PHYSICS)
-        with DemoProcess("--profile", str(profile), "--demo-profile", str(physics),
+        with DemoProcess("--profile", str(profile), "--demo-profile", str(physics), "--no-foxglove",
                          viser=False) as demo:
             url = demo.wait_ready()
             enter_run(url)

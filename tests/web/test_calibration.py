@@ -111,7 +111,8 @@ def robot_of(path: Path) -> ConfigRobot:
 @pytest.mark.timeout(1500)  # real time: a wheel check, four squares, repeats when loaded
 def test_wheel_check_then_umbmark_cuts_the_systematic_error_tenfold(tmp_path: Path) -> None:
     profile, physics = write_profiles(tmp_path, wrong_left_ticks=True)
-    settings = Settings(demo=True, viser=False, profile=profile, demo_profile=physics)
+    settings = Settings(demo=True, viser=False, foxglove=False, profile=profile,
+                        demo_profile=physics)
     with running_client(settings) as client:
         controller = controller_of(client)
         run_mode(client)
@@ -172,7 +173,8 @@ def test_wheel_check_then_umbmark_cuts_the_systematic_error_tenfold(tmp_path: Pa
 @pytest.mark.timeout(600)
 def test_bad_input_a_stop_mid_square_and_abandon_change_nothing(tmp_path: Path) -> None:
     profile, physics = write_profiles(tmp_path, wrong_left_ticks=False)
-    settings = Settings(demo=True, viser=False, profile=profile, demo_profile=physics)
+    settings = Settings(demo=True, viser=False, foxglove=False, profile=profile,
+                        demo_profile=physics)
     with running_client(settings) as client:
         controller = controller_of(client)
         geometry = controller.odometry.reckoner.latest_geometry
