@@ -258,14 +258,19 @@ def test_link_loss_fails_it(rig: tuple[TestClient, Recorder], board: EmulatorHan
 
 
 def test_a_mode_change_fails_it(rig: tuple[TestClient, Recorder], board: EmulatorHandle) -> None:
-    """The board's user button puts it in Emergency: the mode changed under the motion."""
+    """The board's user button puts it in Emergency: the mode changed under the motion. The
+    server, seeing the board leave Run by itself, also latches its e-stop: whichever it sees
+    first ends the motion, with the reason, and nothing drives on."""
     client, _ = rig
     start(client, {"kind": "turn", "angle": 20.0})
     under_way(client, 0.05)
     with board.lock:
         board.emulator.press_user_button()
     status = finish(client, timeout=5)
-    assert status["state"] == "failed" and "mode" in status["reason"], status
+    assert status["state"] in ("failed", "cancelled"), status
+    assert "mode" in status["reason"] or "emergency" in status["reason"], status
+    with board.lock:
+        assert board.emulator.setpoints == (0.0, 0.0) or board.emulator.mode.name == "EMERGENCY"
 
 
 def test_a_second_motion_replaces_the_first(rig: tuple[TestClient, Recorder]) -> None:
