@@ -22,7 +22,7 @@ import httpx
 from p3dx_web.profile import DEMO_PROFILE_PATH
 
 from .common import Row
-from .rig import DemoProcess, enter_run
+from .rig import DemoProcess, back_to_run, enter_run
 
 CIRCUMFERENCE = 0.6126105674500097
 PHYSICS = f"""[emulator]
@@ -52,19 +52,6 @@ def wait_state(client: httpx.Client, until: str, timeout: float) -> tuple[dict[s
     raise RuntimeError(f"bench: calibration not {until} after {timeout} s")
 
 
-def back_to_run(client: httpx.Client) -> None:
-    """Run again (a stall may have let the board's watchdog stop it)."""
-    for _ in range(40):
-        state = client.get("/api/state").json()
-        mode = state["mode"]
-        if mode == "run" and not state["link"]["stalled"]:
-            return
-        if mode == "emergency":
-            client.post("/api/emergency", json={"active": False})
-        else:
-            client.post("/api/mode", json={"mode": "run"})
-        time.sleep(0.25)
-    raise RuntimeError("bench: the demo did not come back to Run")
 
 
 def power_cycle(client: httpx.Client, url: str) -> None:

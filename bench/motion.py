@@ -25,7 +25,7 @@ from p3dx_web.routers.motion import server_limits
 from p3dx_web.settings import Settings
 
 from .common import Row
-from .rig import ROOT, DemoProcess, enter_run
+from .rig import ROOT, DemoProcess, back_to_run, enter_run
 
 Triple = tuple[float, float, float]
 PATH = [[0.8, 0.0], [0.8, 0.6], [0.2, 0.9], [0.0, 0.0]]
@@ -43,18 +43,6 @@ ATTEMPTS = 5
 or an odometry gap (as it should); it is then tried again, and the retries are reported."""
 
 
-def back_to_run(client: httpx.Client) -> None:
-    """Run mode again after a stall (the board's watchdog may have entered Emergency)."""
-    for _ in range(20):
-        mode = client.get("/api/state").json()["mode"]
-        if mode == "run":
-            return
-        if mode == "emergency":
-            client.post("/api/emergency", json={"active": False})
-        else:
-            client.post("/api/mode", json={"mode": "run"})
-        time.sleep(0.25)
-    raise RuntimeError("bench: the demo did not come back to Run")
 
 
 def run_motion(client: httpx.Client, body: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:

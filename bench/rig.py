@@ -57,6 +57,21 @@ def enter_run(base: str, attempts: int = 5) -> None:
                        f"{answer.text if answer else ''}")
 
 
+def back_to_run(client: Any, attempts: int = 40) -> None:
+    """Run mode again after a stall (the board's watchdog may have entered Emergency);
+    client is an httpx.Client on the server."""
+    for _ in range(attempts):
+        state = client.get("/api/state").json()
+        if state["mode"] == "run" and not state["link"]["stalled"]:
+            return
+        if state["mode"] == "emergency":
+            client.post("/api/emergency", json={"active": False})
+        else:
+            client.post("/api/mode", json={"mode": "run"})
+        time.sleep(0.25)
+    raise RuntimeError("bench: the demo did not come back to Run")
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that was free a moment ago."""
     with socket.socket() as probe:

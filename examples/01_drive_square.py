@@ -17,11 +17,9 @@ import json
 import math
 import threading
 import time
-import urllib.error
-import urllib.request
 from collections.abc import Callable
-from typing import Any
 
+from api_client import Api
 from websockets.sync.client import connect
 
 RENEW_PERIOD = 0.1
@@ -31,25 +29,8 @@ TRANSIENT = (503, 504)
 MAX_TRANSIENT = 5
 
 
-class Api:
-    """A tiny JSON client for the p3dx-web REST API (standard library only)."""
-
-    def __init__(self, url: str, token: str | None) -> None:
-        self.url = url.rstrip("/")
-        self.token = token
-
-    def call(self, method: str, path: str, body: dict[str, Any] | None = None) -> Any:
-        """Send one request; return (status, decoded JSON)."""
-        headers = {"content-type": "application/json"}
-        if self.token:
-            headers["authorization"] = f"Bearer {self.token}"
-        data = json.dumps(body).encode() if body is not None else None
-        request = urllib.request.Request(self.url + path, data, headers, method=method)
-        try:
-            with urllib.request.urlopen(request, timeout=5) as response:
-                return response.status, json.load(response)
-        except urllib.error.HTTPError as exc:
-            return exc.code, json.load(exc)
+class DriveApi(Api):
+    """The REST client, plus holding a velocity the way a timed program has to."""
 
     def hold(self, linear: float, angular: float, done: Callable[[], bool]) -> None:
         """Command a velocity until done(), renewing it faster than the timeout."""
@@ -117,7 +98,7 @@ def main() -> int:
     parser.add_argument("--speed", type=float, default=0.3, help="m/s")
     parser.add_argument("--turn-rate", type=float, default=1.0, help="rad/s")
     args = parser.parse_args()
-    api = Api(args.url, args.token)
+    api = DriveApi(args.url, args.token)
     status, body = api.call("POST", "/api/mode", {"mode": "run"})
     if status not in (200, 409):
         raise SystemExit(f"cannot enter Run mode ({status}): {body}")

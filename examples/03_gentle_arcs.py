@@ -1,7 +1,7 @@
 """Drive gentle arcs on the demo and print how far each pose estimate drifts from the truth.
 
     p3dx-web --demo &
-    python examples/02_gentle_arcs.py --seconds 40
+    python examples/03_gentle_arcs.py --seconds 40
 
 Alternating arcs at 0.25 m/s and ±0.25 rad/s, renewed every 0.1 s. Every half second it
 reads `/api/state`, whose `drift` (demo only) compares the server's estimate and the
