@@ -112,6 +112,11 @@ class CommandArbiter:
         """When source last commanded (kept through release, clear and latch), None if never."""
         return self._last_command.get(source)
 
+    def sources_above(self, source: str) -> list[str]:
+        """The sources whose commands outrank source's."""
+        priority = self._sources[source].priority
+        return [name for name, spec in self._sources.items() if spec.priority > priority]
+
     def release(self, source: str) -> None:
         """Forget source's command at once (its client vanished or handed over)."""
         self._held.pop(source, None)

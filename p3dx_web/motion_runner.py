@@ -20,7 +20,7 @@ import time
 import uuid
 from typing import Any
 
-from .command import MOTION, TELEOP
+from .command import MOTION
 from .events import EstopChanged, Event, LinkStatus, ModeChanged, Odometry, StateChanged
 from .link import LinkClosed
 from .mode import RobotMode
@@ -164,11 +164,11 @@ class MotionRunner:
         """End the running motion if driving is no longer safe; True if it may go on."""
         controller = self.controller
         reason: tuple[MotionState, str] | None = None
-        taken = controller.arbiter.last_command_at(TELEOP)
+        taker = self._taken_over()
         if controller.arbiter.latched:
             reason = (MotionState.CANCELLED, "emergency stop")
-        elif taken is not None and taken > self._started:
-            reason = (MotionState.CANCELLED, "teleop input took over")
+        elif taker is not None:
+            reason = (MotionState.CANCELLED, f"{taker} input took over")
         elif not controller.link.connected:
             reason = (MotionState.FAILED, "link lost")
         elif controller.mode is not RobotMode.RUN:
@@ -177,6 +177,16 @@ class MotionRunner:
             self._end(*reason)
             return False
         return True
+
+    def _taken_over(self) -> str | None:
+        """A source that outranks motions (teleop, Foxglove) and commanded since the start: a
+        person took over, and the motion must not resume when they let go."""
+        arbiter = self.controller.arbiter
+        for source in arbiter.sources_above(MOTION):
+            taken = arbiter.last_command_at(source)
+            if taken is not None and taken > self._started:
+                return source
+        return None
 
     def _step(self, event: Odometry) -> None:
         motion = self.motion

@@ -192,6 +192,11 @@ class RobotController:
             log.warning("e-stop latched by %s", source)
             self.bus.publish(events.EstopChanged(time.time(), True, source))
             self._loop.call_soon(self.state_changed)
+            if self.link.connected and self.mode is RobotMode.RUN:
+                # Zero first: the firmware keeps its setpoint through Emergency, and its motors
+                # button or the user button's long press would restart the wheels at it.
+                consume(asyncio.wrap_future(
+                    self.link.submit(RunSetVelocity(0.0, 0.0), urgent=True)))
             try:
                 return await self.request(EmergencyBegin(), urgent=True)
             except LinkClosed:

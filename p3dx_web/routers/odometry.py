@@ -8,6 +8,7 @@ from fastapi import APIRouter, Request
 
 from ..deps import Controller
 from ..odometry import Pose, TruthFrame
+from ..robot import CommandRefused
 from ..schemas import OdometryReset
 
 router = APIRouter(prefix="/api/odometry", tags=["odometry"])
@@ -19,6 +20,10 @@ BOARD_NOTE = ("the board's own pose is unchanged: the firmware can only reset it
 async def reset(request: Request, controller: Controller,
                 body: OdometryReset | None = None) -> dict[str, Any]:
     """Set the host pose (origin without a body) and clear its covariance and gap count."""
+    motions = getattr(request.app.state, "motions", None)
+    if motions is not None and motions.motion is not None and motions.motion.running:
+        raise CommandRefused("not while a motion (or a calibration run) is under way: it "
+                             "closes on this pose; cancel it first (DELETE /api/motion)")
     target = body or OdometryReset()
     pose = controller.odometry.reset(target.x, target.y, target.theta)
     frame: TruthFrame | None = getattr(request.app.state, "truth_frame", None)

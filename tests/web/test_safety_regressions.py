@@ -168,3 +168,36 @@ def test_a_velocity_queued_before_the_estop_never_reaches_the_board(
     moving = [f for f in frames if isinstance(f.message, RunSetVelocity) and f.message.linear]
     assert moving == []
     assert board_mode(board) is Mode.EMERGENCY and setpoints(board) == (0.0, 0.0)
+
+
+# ---- found by the second independent review (each fails without its fix) ----
+
+
+def test_an_estop_in_run_zeroes_the_setpoint_so_the_motors_button_cannot_restart_it(
+        board: EmulatorHandle) -> None:
+    """The firmware keeps its setpoint through Emergency; the board's motors button restarts
+    the wheels at it. The server zeroes before Emergency_Begin, so nothing moves."""
+    with running_client(server_settings(board)) as client:
+        assert client.post("/api/mode", json={"mode": "run"}).status_code == 200
+        assert client.post("/api/velocity", json={"linear": 0.3, "angular": 0.0}).is_success
+        wait_for(lambda: board.emulator.setpoints != (0.0, 0.0), what="driving")
+        assert client.post("/api/emergency", json={"active": True}).status_code == 200
+        wait_for(lambda: board.emulator.mode.name == "EMERGENCY", what="emergency")
+        with board.lock:
+            assert board.emulator.setpoints == (0.0, 0.0)
+            board.emulator.press_motors_button()
+        time.sleep(0.5)
+        with board.lock:
+            assert board.emulator.setpoints == (0.0, 0.0)
+
+
+def test_the_host_pose_cannot_be_reset_under_a_running_motion(board: EmulatorHandle) -> None:
+    """A reset moves the frame the motion closes on: the robot would overshoot."""
+    with running_client(server_settings(board)) as client:
+        assert client.post("/api/mode", json={"mode": "run"}).status_code == 200
+        assert client.post("/api/motion", json={"kind": "drive", "distance": 2.0}).status_code \
+            == 202
+        answer = client.post("/api/odometry/reset", json={"x": -0.2})
+        assert answer.status_code == 409 and "motion" in answer.json()["detail"]
+        assert client.delete("/api/motion").status_code == 200
+        assert client.post("/api/odometry/reset").status_code == 200
