@@ -14,6 +14,8 @@ from pydantic import ValidationError
 from .access import generate_token, is_loopback_host
 from .app import create_app
 from .profile import ProfileError, load_requests
+from .ros2.environment import INSTALL_HINT as ROS2_HINT
+from .ros2.environment import available as ros2_available
 from .serving import bound_port, uvicorn_config
 from .settings import Settings
 
@@ -41,6 +43,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--token", help="required on changing requests (P3DX_TOKEN)")
     parser.add_argument("--private", action="store_true", help="reads need the token too")
     parser.add_argument("--allow-origin", action="append", help="another trusted page origin")
+    parser.add_argument("--ros2", action="store_true",
+                        help="run the ROS 2 node `p3dx` beside the server (the ros2 extra)")
+    parser.add_argument("--ros2-domain-id", type=int, help="ROS_DOMAIN_ID for the node")
+    parser.add_argument("--ros2-command-timeout", type=float,
+                        help="s a ROS 2 Twist holds (default 0.5)")
+    parser.add_argument("--ros2-args", help='node arguments, e.g. "-r __ns:=/robot1"')
     return parser
 
 
@@ -94,6 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if settings.profile is not None:
             load_requests(settings.profile)  # a bad profile stops us here, clearly
+        if settings.ros2 and not ros2_available():
+            print(f"p3dx-web: {ROS2_HINT}", file=sys.stderr)
+            return 2
         started = asyncio.run(serve(settings))
     except ProfileError as exc:
         print(f"p3dx-web: {exc}", file=sys.stderr)

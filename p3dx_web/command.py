@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 TELEOP = "teleop"
 REST = "rest"
+ROS2 = "ros2"
+"""Twist from the ROS 2 node (`--ros2`): below teleop (10), above REST (5)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -37,6 +37,11 @@ class Settings(BaseSettings):
     token: str | None = None
     private: bool = False
     allow_origin: list[str] = Field(default_factory=list)
+    ros2: bool = False
+    ros2_command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
+    ros2_domain_id: int | None = Field(None, ge=0, le=232)
+    ros2_args: str = ""
+    """Extra ROS 2 arguments for the node, as after `--ros-args` (remaps, namespace)."""
 
     @model_validator(mode="after")
     def _within_hardware(self) -> Self:
