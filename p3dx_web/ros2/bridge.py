@@ -110,6 +110,8 @@ class Ros2Bridge:
         if self._stopped:
             return
         if isinstance(event, events.Odometry):
+            if not self.ready.is_set():
+                return  # no backlog of stale odometry for a node still starting
             if self._write_text('{"t": "odom", "m": ' + event.encoded + "}\n"):
                 self.counts["odometry_sent"] += 1
             else:

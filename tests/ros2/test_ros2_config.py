@@ -1,0 +1,67 @@
+"""ROS 2 parameters and the mode service, seen from a plain rclpy node in another process.
+
+In file order: Config first (a PID set is accepted), then the `run_mode` service puts the
+robot in Run, where the firmware refuses configuration (the set fails with its result).
+"""
+
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+
+from emulator.transport import EmulatorHandle
+from protocol import MessageType
+from tests.ros2.conftest import RosProbe, controller_of
+from tests.web.conftest import sent
+from tests.waiting import wait_for
+
+
+def test_pid_parameter_set_in_config_is_sent_and_accepted(
+    ros_client: TestClient, ros_board: EmulatorHandle, probe: RosProbe
+) -> None:
+    controller = controller_of(ros_client)
+    assert controller.mode.value == "config"
+    answer = probe.ask("param", name="pid.left.proportional", value=2.5)
+    assert answer == {"successful": True, "reason": ""}
+    assert controller.config.pid.left.proportional == 2.5
+    pids = sent(ros_board, MessageType.Config_PID)
+    assert pids[-1].left.proportional == 2.5
+    assert pids[-1].right == controller.config.pid.right  # the rest kept as accepted
+    pid = ros_client.get("/api/config/pid").json()
+    assert pid["left"]["proportional"] == 2.5
+
+
+def test_a_bad_geometry_parameter_is_refused_before_the_wire(
+    ros_client: TestClient, ros_board: EmulatorHandle, probe: RosProbe
+) -> None:
+    before = len(sent(ros_board, MessageType.Config_Robot))
+    answer = probe.ask("param", name="robot.baseline", value=-0.3)
+    assert answer["successful"] is False
+    assert answer["reason"].startswith("Invalid")
+    assert len(sent(ros_board, MessageType.Config_Robot)) == before
+
+
+def test_a_config_accepted_through_rest_shows_in_the_parameters(
+    ros_client: TestClient, probe: RosProbe
+) -> None:
+    led = ros_client.get("/api/config/led").json()
+    led["update_period"] = 750
+    assert ros_client.put("/api/config/led", json=led).status_code == 200
+    # setting the same value again through ROS 2 is accepted: the node knew the new one
+    answer = probe.ask("param", name="led.update_period", value=750)
+    assert answer["successful"] is True
+    assert controller_of(ros_client).config.led.update_period == 750
+
+
+def test_run_mode_service_then_pid_parameter_refused_with_the_firmware_result(
+    ros_client: TestClient, ros_board: EmulatorHandle, probe: RosProbe
+) -> None:
+    controller = controller_of(ros_client)
+    answer = probe.ask("call", service="/p3dx/run_mode", data=True)
+    assert answer == {"success": True, "message": "Ok"}
+    wait_for(lambda: controller.mode.value == "run", what="Run mode")
+    accepted = controller.config.pid
+    refused = probe.ask("param", name="pid.left.proportional", value=9.0)
+    assert refused["successful"] is False
+    assert refused["reason"] == "Error_Command_NotAvailable"  # the firmware's answer in Run
+    assert sent(ros_board, MessageType.Config_PID)[-1].left.proportional == 9.0  # it went out
+    assert controller.config.pid == accepted
