@@ -106,10 +106,23 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)
+    app.state.ros2 = await _start_ros2(settings, controller, stack) if settings.ros2 else None
     # Started last, so it stops first: zero the robot and close the port, then stop viser,
     # then the emulator.
     link.start()
     stack.callback(link.close)
+
+
+async def _start_ros2(settings: Settings, controller: RobotController,
+                      stack: contextlib.AsyncExitStack) -> Any:
+    """The ROS 2 node `p3dx` in its own process, fed by the bus (`ros2/bridge.py`)."""
+    from .ros2.bridge import Ros2Bridge  # the server side: imports nothing from ROS
+
+    bridge = Ros2Bridge(controller, settings)
+    await bridge.start()
+    stack.push_async_callback(bridge.close)
+    controller.bus.add_listener(bridge)
+    return bridge
 
 
 def _quiet_viser(host: str, port: int) -> Any:

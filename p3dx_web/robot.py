@@ -37,7 +37,7 @@ from protocol import (
 )
 
 from . import events
-from .command import REST, TELEOP, CommandArbiter, SourceSpec, Twist
+from .command import REST, ROS2, TELEOP, CommandArbiter, SourceSpec, Twist
 from .events import EventBus
 from .link import LinkClosed, LinkEvent, RobotLink
 from .mode import STATUS_TYPES, RobotMode
@@ -79,7 +79,8 @@ class RobotController:
         self._lock = threading.Lock()
         timeout = settings.command_timeout
         self.arbiter = CommandArbiter(
-            {TELEOP: SourceSpec(10, timeout), REST: SourceSpec(5, timeout)},
+            {TELEOP: SourceSpec(10, timeout), REST: SourceSpec(5, timeout),
+             ROS2: SourceSpec(7, settings.ros2_command_timeout)},
             max_linear=settings.max_linear,
             max_angular=settings.max_angular,
             max_linear_accel=settings.max_linear_accel,
