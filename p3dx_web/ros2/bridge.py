@@ -1,4 +1,4 @@
-"""`Ros2Bridge`: the server's side of the ROS 2 output — an event-bus listener and the node's keeper.
+"""`Ros2Bridge`: the server's side of the ROS 2 output, a bus listener and the node's keeper.
 
 The node (`node.py`, rclpy) runs in a child process, so DDS and the executor never share
 the server's GIL with the link thread, rclpy's signal handlers never replace uvicorn's, and a
@@ -40,7 +40,8 @@ from .environment import INSTALL_HINT, available, node_environment
 from .params import nest
 
 log = logging.getLogger(__name__)
-SCHEMAS = {"robot": RobotConfig, "pid": PidConfig, "led": LedConfig}
+SCHEMAS: dict[str, type[RobotConfig | PidConfig | LedConfig]] = {
+    "robot": RobotConfig, "pid": PidConfig, "led": LedConfig}
 MAX_BACKLOG = 256 * 1024
 """bytes waiting for the node beyond which odometry is dropped (about 500 messages)."""
 DIAGNOSTICS_PERIOD = 1.0
@@ -227,8 +228,9 @@ class Ros2Bridge:
             text = "board silent (stalled)" if stats["stalled"] else f"e-stop ({estop['source']})"
         else:
             level, text = "ok", f"connected, {mode}"
-        values: dict[str, Any] = {"connected": link.connected, "mode": mode,
-                                  "estop_active": estop["active"], "estop_latched": estop["latched"],
-                                  "estop_source": estop["source"], **stats, **self.counts}
+        values: dict[str, Any] = {
+            "connected": link.connected, "mode": mode, "estop_active": estop["active"],
+            "estop_latched": estop["latched"], "estop_source": estop["source"],
+            **stats, **self.counts}
         return {"t": "diag", "level": level, "message": text, "hardware_id": link.url,
                 "values": values}

@@ -25,7 +25,10 @@ INSTALL_HINT = 'the ROS 2 bridge needs the ros2 extra: pip install "p3dx-web[ros
 
 def available() -> bool:
     """Whether rclpy is installed (looked up, not imported: the server never imports it)."""
-    return importlib.util.find_spec("rclpy") is not None
+    try:
+        return importlib.util.find_spec("rclpy") is not None
+    except ImportError:  # a finder that refuses it, or a broken install
+        return False
 
 
 def library_dirs() -> list[str]:

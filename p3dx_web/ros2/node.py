@@ -9,11 +9,12 @@ The original node's names are the defaults: `odometry`, `p3dx_command_velocity`.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
 import threading
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, cast
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -35,8 +36,8 @@ LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
           "error": DiagnosticStatus.ERROR}
 
 try:  # /tf only where tf2_msgs is installed (it is not among the wheels on the index)
-    from tf2_msgs.msg import TFMessage  # type: ignore[import-not-found]
     from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
 except ImportError:
     TFMessage = None
 
@@ -58,7 +59,7 @@ class Calls:
 
     def call(self, message: dict[str, Any]) -> dict[str, Any]:
         """Send message with an id and wait for the reply (ok False with a reason on timeout)."""
-        done, box = threading.Event(), []
+        done, box = threading.Event(), list[dict[str, Any]]()
         with self._lock:
             self._next += 1
             ident = self._next
@@ -127,8 +128,8 @@ class P3dxNode(Node):
                 continue
             changes.setdefault(kind, {})[parameter.name] = parameter.value
         for kind, values in changes.items():  # one Config_* request per kind
-            current = {f"{kind}.{key}": p.value
-                       for key, p in self.get_parameters_by_prefix(kind).items()}
+            prefixed = cast(dict[str, Parameter], self.get_parameters_by_prefix(kind))
+            current = {f"{kind}.{key}": p.value for key, p in prefixed.items()}
             answer = self.calls.call({"t": "config", "kind": kind,
                                       "values": {**current, **values}})
             if not answer.get("ok"):
@@ -219,10 +220,8 @@ def _read(node: P3dxNode, source: BinaryIO) -> None:
 
 
 def _spin(executor: MultiThreadedExecutor) -> None:
-    try:
+    with contextlib.suppress(KeyboardInterrupt, ExternalShutdownException):
         executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
 
 
 def main() -> int:

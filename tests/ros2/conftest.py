@@ -22,8 +22,8 @@ from fastapi.testclient import TestClient
 from emulator import Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.robot import RobotController
-from tests.web.conftest import running_client, server_settings
 from tests.waiting import wait_for
+from tests.web.conftest import running_client, server_settings
 
 PROBE = Path(__file__).with_name("ros_probe.py")
 PROBE_TIMEOUT = 120.0
@@ -93,6 +93,7 @@ def ros_client(ros_board: EmulatorHandle, domain: int) -> Iterator[TestClient]:
         bridge = client.app.state.ros2  # type: ignore[attr-defined]
         wait_for(bridge.ready.is_set, timeout=60.0, what="the ROS 2 node up")
         yield client
+    assert bridge.process.returncode is not None  # the node's process ended with the server
 
 
 @pytest.fixture(scope="module")

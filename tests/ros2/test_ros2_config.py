@@ -11,8 +11,8 @@ from fastapi.testclient import TestClient
 from emulator.transport import EmulatorHandle
 from protocol import MessageType
 from tests.ros2.conftest import RosProbe, controller_of
-from tests.web.conftest import sent
 from tests.waiting import wait_for
+from tests.web.conftest import sent
 
 
 def test_pid_parameter_set_in_config_is_sent_and_accepted(

@@ -18,8 +18,8 @@ from emulator.transport import EmulatorHandle
 from p3dx_web import events
 from protocol import MessageType
 from tests.ros2.conftest import RosProbe, controller_of, to_run
-from tests.web.conftest import BASE_URL, sent
 from tests.waiting import wait_for
+from tests.web.conftest import BASE_URL, sent
 
 SAME_ORIGIN = {"origin": BASE_URL, "host": BASE_URL.split("//")[1]}
 
