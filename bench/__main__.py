@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .common import Row
 
-BENCHMARKS = ["codec", "link", "latency", "fanout", "footprint", "emulator"]
+BENCHMARKS = ["codec", "link", "latency", "fanout", "footprint", "emulator", "ros2"]
 RESULTS = Path(__file__).with_name("RESULTS.md")
 TARGET = re.compile(r"target ≥ ([0-9.]+)")
 
