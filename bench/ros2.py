@@ -39,7 +39,7 @@ from protocol import FRAME_SIZE, ProtocolError, decode
 
 from .common import Row, percentile
 from .latency import Rig, command_latencies
-from .rig import enter_run, live_server, wait_for
+from .rig import ROOT, enter_run, live_server, wait_for
 
 POLL_HZ = 140.0
 """The top poll rate: the link is busy all the time, so any slowdown shows."""
@@ -211,13 +211,25 @@ def measure(mode: str, seconds: float, count: int) -> dict[str, Any]:
             subscriber.close()
 
 
+def measure_isolated(mode: str, seconds: float, count: int) -> dict[str, Any]:
+    """measure() in a child process: rclpy in-process leaves fds and native threads behind."""
+    result = subprocess.run(
+        [sys.executable, "-m", "bench.ros2", mode, str(seconds), str(count)],
+        capture_output=True, text=True, timeout=600, cwd=ROOT, check=False)
+    if result.returncode != 0:
+        raise RuntimeError(f"bench: ros2 {mode} failed: {result.stderr[-2000:]}")
+    found: dict[str, Any] = json.loads(result.stdout.strip().splitlines()[-1])
+    return found
+
+
 def run(quick: bool = False) -> list[Row]:
     """The issue's bench: ROS 2 on (one subscriber) vs off."""
     seconds, count, rounds = (1.0, 8, 1) if quick else (8.0, 150, 2)
     found: dict[str, list[dict[str, Any]]] = {mode: [] for mode in MODES}
     for _ in range(rounds):
         for mode in MODES:
-            found[mode].append(measure(mode, seconds, count))
+            run_one = measure_isolated if mode == "in-process" else measure
+            found[mode].append(run_one(mode, seconds, count))
     rate = {m: statistics.mean(x["rate"] for x in found[m]) for m in MODES}
     teleop = {m: [v * 1e3 for x in found[m] for v in x["teleop"]] for m in MODES}
     p99 = {m: percentile(teleop[m], 99) for m in MODES}
@@ -241,3 +253,7 @@ def run(quick: bool = False) -> list[Row]:
                         "ms", f"max {max(delays, default=float('nan')):.2f}, n={len(delays)} "
                         f"of ~{sent} exchanges"))
     return rows
+
+
+if __name__ == "__main__":  # one measure() for measure_isolated: mode seconds count
+    print(json.dumps(measure(sys.argv[1], float(sys.argv[2]), int(sys.argv[3]))))
