@@ -224,7 +224,7 @@ def measure_isolated(mode: str, seconds: float, count: int) -> dict[str, Any]:
 
 def run(quick: bool = False) -> list[Row]:
     """The issue's bench: ROS 2 on (one subscriber) vs off."""
-    seconds, count, rounds = (1.0, 8, 1) if quick else (8.0, 150, 2)
+    seconds, count, rounds = (1.0, 8, 1) if quick else (6.0, 100, 3)
     found: dict[str, list[dict[str, Any]]] = {mode: [] for mode in MODES}
     for _ in range(rounds):
         for mode in MODES:
@@ -244,6 +244,10 @@ def run(quick: bool = False) -> list[Row]:
     for m in MODES[1:]:
         rows.append(Row(f"off / {m}: teleop → wire p99", p99["off"] / p99[m], "ratio",
                         "target ≥ 0.97"))
+    per_round = [percentile([v * 1e3 for v in x["teleop"]], 99) for x in found["off"]]
+    rows.append(Row("off vs off: teleop → wire p99, lowest / highest round", min(per_round)
+                    / max(per_round), "ratio", "the noise floor: "
+                    + ", ".join(f"{v:.2f}" for v in per_round) + " ms"))
     for m in MODES[1:]:
         delays = [d for x in found[m] for d in x["delays"]]
         sent = sum(x["exchanges"] for x in found[m])

@@ -32,7 +32,8 @@ def main() -> None:
     node.create_subscription(Odometry, "odometry", on_odometry, 50)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
     print("ready", flush=True)
     for line in sys.stdin:
         with lock:
@@ -42,6 +43,8 @@ def main() -> None:
             else:
                 print(json.dumps({"n": len(delays), "delays_ms": delays}), flush=True)
     executor.shutdown()
+    spinner.join(timeout=5)
+    node.destroy_node()
     rclpy.shutdown()
 
 

@@ -188,6 +188,8 @@ class Ros2Bridge:
             reply.update(ok=False, result="LinkDown", detail=str(exc))
         except LinkTimeout as exc:
             reply.update(ok=False, result="Timeout", detail=str(exc))
+        except (KeyError, TypeError, ValueError) as exc:  # a malformed call: nothing was sent
+            reply.update(ok=False, result="Invalid", detail=repr(exc))
         self._write(reply)
 
     async def _call(self, message: dict[str, Any]) -> Response:

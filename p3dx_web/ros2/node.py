@@ -32,6 +32,8 @@ from .params import flatten, split
 
 CALL_TIMEOUT = 5.0
 """s a service or parameter set waits for the server's answer (a firmware answer is ~10 ms)."""
+NICENESS = 5
+"""Added to the node's nice value: on a busy machine the kernel serves the server's link first."""
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
           "error": DiagnosticStatus.ERROR}
 
@@ -226,6 +228,8 @@ def _spin(executor: MultiThreadedExecutor) -> None:
 
 def main() -> int:
     """Run the node until the server closes the pipe (or SIGINT/SIGTERM)."""
+    with contextlib.suppress(OSError):
+        os.nice(NICENESS)
     out = os.fdopen(os.dup(1), "wb", buffering=0)
     os.dup2(2, 1)  # anything a library prints goes to stderr, never into the pipe
     source = sys.stdin.buffer
@@ -244,6 +248,7 @@ def main() -> int:
         pass
     finally:
         executor.shutdown()
+        spinner.join(timeout=5.0)  # a spinning thread left behind aborts the interpreter's exit
         node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

@@ -93,7 +93,7 @@ def ros_client(ros_board: EmulatorHandle, domain: int) -> Iterator[TestClient]:
         bridge = client.app.state.ros2  # type: ignore[attr-defined]
         wait_for(bridge.ready.is_set, timeout=60.0, what="the ROS 2 node up")
         yield client
-    assert bridge.process.returncode is not None  # the node's process ended with the server
+    assert bridge.process.returncode == 0  # the node's process ended, cleanly, with the server
 
 
 @pytest.fixture(scope="module")

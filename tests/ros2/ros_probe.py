@@ -157,12 +157,15 @@ def main() -> None:
     probe = Probe()
     executor = MultiThreadedExecutor(num_threads=2)
     executor.add_node(probe)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
     print(json.dumps({"ready": True}), flush=True)
     for line in sys.stdin:
         print(json.dumps(handle(probe, json.loads(line))), flush=True)
     probe.halt()
     executor.shutdown()
+    spinner.join(timeout=5)
+    probe.destroy_node()
     rclpy.shutdown()
 
 
