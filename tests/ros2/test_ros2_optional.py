@@ -7,9 +7,12 @@ import os
 import subprocess
 import sys
 import textwrap
+import tomllib
+from pathlib import Path
 
 from p3dx_web.ros2.environment import library_dirs, node_environment
 
+REPO = Path(__file__).resolve().parents[2]
 SERVER_WITHOUT_ROS = textwrap.dedent("""
     import sys
     from fastapi.testclient import TestClient
@@ -66,3 +69,10 @@ def test_node_environment_keeps_what_the_user_chose() -> None:
     assert env["RMW_IMPLEMENTATION"] == "rmw_other"
     assert env["ROS_DOMAIN_ID"] == "7"
     assert env["LD_LIBRARY_PATH"].split(os.pathsep)[-1] == "/opt/mine"
+
+
+def test_ros_is_an_extra_the_default_install_leaves_out_and_the_tests_pull_in() -> None:
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    assert not [d for d in project["dependencies"] if d.startswith("ros-")]
+    assert any(d.startswith("ros-jazzy-rclpy") for d in project["optional-dependencies"]["ros2"])
+    assert "p3dx-web[ros2]" in project["optional-dependencies"]["test"]
