@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import signal
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -86,14 +87,17 @@ def ros_board() -> Iterator[EmulatorHandle]:
 
 
 @pytest.fixture(scope="module")
-def ros_client(ros_board: EmulatorHandle, domain: int) -> Iterator[TestClient]:
-    """The server with --ros2 on ros_board, once its node said it is up."""
-    settings = server_settings(ros_board, ros2=True, ros2_domain_id=domain)
+def ros_client(request: pytest.FixtureRequest, ros_board: EmulatorHandle,
+               domain: int) -> Iterator[TestClient]:
+    """The server with --ros2 on ros_board (and the module's SERVER_SETTINGS), node up."""
+    extra = getattr(request.module, "SERVER_SETTINGS", {})
+    settings = server_settings(ros_board, ros2=True, ros2_domain_id=domain, **extra)
     with running_client(settings) as client:
         bridge = client.app.state.ros2  # type: ignore[attr-defined]
         wait_for(bridge.ready.is_set, timeout=60.0, what="the ROS 2 node up")
         yield client
-    assert bridge.process.returncode == 0  # the node's process ended, cleanly, with the server
+    # the node's process ended with the server (cleanly, unless a test killed it)
+    assert bridge.process.returncode in (0, -signal.SIGKILL)
 
 
 @pytest.fixture(scope="module")
