@@ -69,8 +69,8 @@ def in_run(ros_client: TestClient, probe: RosProbe) -> None:
     if controller.arbiter.latched:
         ros_client.post("/api/emergency", json={"active": False})
     to_run(ros_client)
-    wait_for(lambda: controller.arbiter.active_source(0.0) is None or
-             controller.wire_command.linear == 0.0, timeout=10.0, what="nothing driving")
+    wait_for(lambda: controller.arbiter.active_source(time.monotonic()) is None,
+             timeout=10.0, what="nothing driving")
 
 
 def test_odometry_one_message_per_status_answer_with_rep105_frames(
