@@ -77,16 +77,21 @@ def test_odometry_one_message_per_status_answer_with_rep105_frames(
     ros_client: TestClient, probe: RosProbe
 ) -> None:
     controller = controller_of(ros_client)
+    probe.ask("drive", linear=0.0, angular=0.8, hz=20.0)  # turning, so θ changes throughout
+    wait_for(lambda: controller.wire_command.source == "ros2", timeout=60.0, what="ROS 2 turning")
     recorder = OdometryRecorder()
     controller.bus.add_listener(recorder)
     try:
         got = probe.ask("odometry", n=60)["messages"]
     finally:
         controller.bus.remove_listener(recorder)
-    assert len(got) == 60
+        probe.ask("halt")
+    assert len(got) >= 60
     by_stamp = {m["stamp"]: m for m in recorder.messages}
     stamps = sorted(by_stamp)
-    first = stamps.index(min(by_stamp, key=lambda s: abs(s - got[0]["stamp"])))
+    got = [m for m in got if m["stamp"] >= stamps[0] - 1e-6]  # not older than the recorder
+    assert len(got) >= 50
+    first = stamps.index(min(stamps, key=lambda s: abs(s - got[0]["stamp"])))
     published = stamps[first:first + len(got)]
     received = [m["stamp"] for m in got]
     # every status answer became exactly one message, in order, stamped when it arrived
@@ -101,6 +106,9 @@ def test_odometry_one_message_per_status_answer_with_rep105_frames(
         assert len(ros["pose_covariance"]) == len(ros["twist_covariance"]) == 36
         expected = api["pose"].get("covariance") or [0.0] * 36
         assert ros["pose_covariance"] == pytest.approx(expected)
+    thetas = [by_stamp[min(by_stamp, key=lambda s: abs(s - r["stamp"]))]["pose"]["theta"]
+              for r in got]
+    assert max(thetas) - min(thetas) > 0.1  # the quaternions above covered a real turn
 
 
 def test_twist_at_20_hz_drives_the_robot_and_it_stops_after_the_timeout(
