@@ -104,8 +104,9 @@ def test_odometry_one_message_per_status_answer_with_rep105_frames(
                                          abs=1e-6)
         assert (ros["x"], ros["y"]) == pytest.approx((api["pose"]["x"], api["pose"]["y"]))
         assert len(ros["pose_covariance"]) == len(ros["twist_covariance"]) == 36
-        expected = api["pose"].get("covariance") or [0.0] * 36
-        assert ros["pose_covariance"] == pytest.approx(expected)
+        for part in ("pose", "twist"):  # the host estimate's when it has one, else zeros
+            expected = api[part].get("covariance") or [0.0] * 36
+            assert ros[f"{part}_covariance"] == pytest.approx(expected)
     thetas = [by_stamp[min(by_stamp, key=lambda s: abs(s - r["stamp"]))]["pose"]["theta"]
               for r in got]
     assert max(thetas) - min(thetas) > 0.1  # the quaternions above covered a real turn
