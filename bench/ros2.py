@@ -163,6 +163,7 @@ def ros_rig(mode: str) -> Iterator[Rig]:
                 "profile": DEMO_PROFILE_PATH, "command_timeout": 2.0,
                 "max_linear_accel": 1e4, "max_angular_accel": 1e4,
                 "ros2": mode == "node process", "ros2_domain_id": DOMAIN,
+                "transaction_timeout": 0.1,  # the emulator shares this process's GIL
             }
             with live_server(Settings(**values)) as (url, app):
                 controller = app.state.controller
@@ -229,7 +230,14 @@ def run(quick: bool = False) -> list[Row]:
     for _ in range(rounds):
         for mode in MODES:
             run_one = measure_isolated if mode == "in-process" else measure
-            found[mode].append(run_one(mode, seconds, count))
+            for attempt in range(3):  # a loaded machine can lose the link for a moment
+                try:
+                    found[mode].append(run_one(mode, seconds, count))
+                    break
+                except RuntimeError as exc:
+                    if attempt == 2:
+                        raise
+                    print(f"bench: ros2 {mode}: {exc}; again", file=sys.stderr)
     rate = {m: statistics.mean(x["rate"] for x in found[m]) for m in MODES}
     teleop = {m: [v * 1e3 for x in found[m] for v in x["teleop"]] for m in MODES}
     p99 = {m: percentile(teleop[m], 99) for m in MODES}
