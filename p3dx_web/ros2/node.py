@@ -96,6 +96,7 @@ class P3dxNode(Node):
                 self.declare_parameter(name, value)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.odometry = self.create_publisher(Odometry, "odometry", 10)
+        self._odometry_message = Odometry()
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.tf = self.create_publisher(TFMessage, "/tf", 10) if TFMessage else None
         commands = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -142,7 +143,7 @@ class P3dxNode(Node):
 
     def publish_odometry(self, message: dict[str, Any]) -> None:
         """One API odometry message as nav_msgs/Odometry (and /tf when it can)."""
-        msg = Odometry()
+        msg = self._odometry_message  # reused: only the reader thread publishes odometry
         stamp = message["stamp"]
         msg.header.stamp.sec = int(stamp)
         msg.header.stamp.nanosec = int((stamp - int(stamp)) * 1e9)
@@ -162,6 +163,8 @@ class P3dxNode(Node):
             covariance = source.get("covariance")
             if isinstance(covariance, list) and len(covariance) == 36:
                 target.covariance = [float(c) for c in covariance]
+            elif target.covariance.any():
+                target.covariance = [0.0] * 36  # unknown again
         self.odometry.publish(msg)
         if self.tf is not None:
             transform = TransformStamped()
