@@ -223,6 +223,15 @@ def measure_isolated(mode: str, seconds: float, count: int) -> dict[str, Any]:
     return found
 
 
+def _paired(found: dict[str, list[dict[str, Any]]], mode: str, figure: str) -> str:
+    """Each round's ratio against the off rig of the same round (higher is better for ROS 2)."""
+    def value(x: dict[str, Any]) -> float:
+        return x["rate"] if figure == "rate" else percentile(x["teleop"], 99)
+    ratios = [value(on) / value(off) if figure == "rate" else value(off) / value(on)
+              for on, off in zip(found[mode], found["off"], strict=True)]
+    return ", ".join(f"{r:.3f}" for r in ratios)
+
+
 def run(quick: bool = False) -> list[Row]:
     """The issue's bench: ROS 2 on (one subscriber) vs off."""
     seconds, count, rounds = (1.0, 8, 1) if quick else (6.0, 100, 3)
@@ -246,12 +255,15 @@ def run(quick: bool = False) -> list[Row]:
     for m in MODES[1:]:
         shipped = "as shipped" if m == "node process" else "not shipped"
         rows.append(Row(f"{m} / off: paced exchanges/s", rate[m] / rate["off"], "ratio",
-                        f"{shipped}; target ≥ 0.97"))
+                        f"{shipped}; per round {_paired(found, m, 'rate')}; target ≥ 0.97"))
+    rates = [x["rate"] for x in found["off"]]
+    rows.append(Row("off vs off: paced exchanges/s, lowest / highest round",
+                    min(rates) / max(rates), "ratio", "the noise floor"))
     rows += [Row(f"{m}: teleop → wire p99, from server receipt", p99[m], "ms",
                  f"p50 {percentile(teleop[m], 50):.2f}, n={len(teleop[m])}") for m in MODES]
     for m in MODES[1:]:
         rows.append(Row(f"off / {m}: teleop → wire p99", p99["off"] / p99[m], "ratio",
-                        "target ≥ 0.97"))
+                        f"per round {_paired(found, m, 'p99')}; target ≥ 0.97"))
     per_round = [percentile([v * 1e3 for v in x["teleop"]], 99) for x in found["off"]]
     rows.append(Row("off vs off: teleop → wire p99, lowest / highest round", min(per_round)
                     / max(per_round), "ratio", "the noise floor: "
