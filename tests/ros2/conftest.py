@@ -79,9 +79,10 @@ def domain() -> int:
 
 
 @pytest.fixture(scope="module")
-def ros_board() -> Iterator[EmulatorHandle]:
-    """The emulated board behind a real pty (watchdog long enough for slow discovery)."""
-    handle = serve_pty(Emulator(EmulatorConfig(watchdog_ms=2000)))
+def ros_board(request: pytest.FixtureRequest) -> Iterator[EmulatorHandle]:
+    """The emulated board behind a real pty (the module's BOARD_FIRMWARE, stock by default)."""
+    firmware = getattr(request.module, "BOARD_FIRMWARE", "stock")
+    handle = serve_pty(Emulator(EmulatorConfig(watchdog_ms=2000, firmware=firmware)))
     yield handle
     handle.close()
 

@@ -77,7 +77,7 @@ def test_odometry_one_message_per_status_answer_with_rep105_frames(
     ros_client: TestClient, probe: RosProbe
 ) -> None:
     controller = controller_of(ros_client)
-    probe.ask("drive", linear=0.0, angular=0.8, hz=20.0)  # turning, so θ changes throughout
+    probe.ask("drive", linear=0.0, angular=0.8, hz=20.0)  # turning: the ticks change
     wait_for(lambda: controller.wire_command.source == "ros2", timeout=60.0, what="ROS 2 turning")
     recorder = OdometryRecorder()
     controller.bus.add_listener(recorder)
@@ -107,9 +107,8 @@ def test_odometry_one_message_per_status_answer_with_rep105_frames(
         for part in ("pose", "twist"):  # the host estimate's when it has one, else zeros
             expected = api[part].get("covariance") or [0.0] * 36
             assert ros[f"{part}_covariance"] == pytest.approx(expected)
-    thetas = [by_stamp[min(by_stamp, key=lambda s: abs(s - r["stamp"]))]["pose"]["theta"]
-              for r in got]
-    assert max(thetas) - min(thetas) > 0.1  # the quaternions above covered a real turn
+    # (the board's heading hardly ever changes, firmware.md item 3: θ ≠ 0 and a real
+    # covariance are covered in test_ros2_node.py, straight into the node)
 
 
 def test_twist_at_20_hz_drives_the_robot_and_it_stops_after_the_timeout(
