@@ -159,7 +159,7 @@ def ros_rig(mode: str) -> Iterator[Rig]:
     try:
         with serve_pty(Emulator(EmulatorConfig(watchdog_ms=600_000)), baud=115200) as handle:
             values: dict[str, Any] = {
-                "serial": handle.url, "viser": False, "poll_hz": POLL_HZ,
+                "serial": handle.url, "viser": False, "foxglove": False, "poll_hz": POLL_HZ,
                 "profile": DEMO_PROFILE_PATH, "command_timeout": 2.0,
                 "max_linear_accel": 1e4, "max_angular_accel": 1e4,
                 "ros2": mode == "node process", "ros2_domain_id": DOMAIN,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import importlib.util
 import io
 import logging
 import sys
@@ -24,7 +25,7 @@ from .docs import API_DESCRIPTION, TAGS, install_docs
 from .link import RobotLink
 from .profile import DEMO_PROFILE_PATH, load_requests
 from .robot import RobotController
-from .routers import config, control, state
+from .routers import config, control, demo, recording, replay, state
 from .scene_listener import SceneListener
 from .settings import Settings
 from .ws import OdometryFanout, TeleopHub
@@ -54,6 +55,10 @@ def install_access(app: FastAPI, settings: Settings) -> None:
     upgrades, before any handler runs.
     """
     policy = AccessPolicy.build(settings.token, settings.private, settings.allow_origin)
+    if settings.replay is not None:  # inside the access check: 409 only for allowed callers
+        from .routers.replay import ReplayGuard
+
+        app.add_middleware(ReplayGuard)
     app.add_middleware(AccessMiddleware, policy=policy)
 
 
@@ -76,6 +81,9 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(state.router)
     app.include_router(config.router)
     app.include_router(control.router)
+    app.include_router(demo.router)
+    app.include_router(recording.router)
+    app.include_router(replay.router)
     app.include_router(ws_router)
     install_docs(app)
     install_method_not_allowed(app, [state.router, config.router, control.router])
@@ -118,13 +126,19 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     profile_path = settings.profile or (DEMO_PROFILE_PATH if settings.demo else None)
     profile = load_requests(profile_path) if profile_path else []
     app.state.emulator = None
+    app.state.replay = None
+    if settings.replay is not None:
+        await _start_replay(app, settings, stack)
+        return
     timeout = settings.transaction_timeout
     if settings.demo:
+        from emulator import Emulator, EmulatorConfig
         from emulator.transport import serve_pty
 
         sys.setswitchinterval(min(sys.getswitchinterval(), DEMO_SWITCH_INTERVAL))
         timeout = max(timeout, DEMO_TRANSACTION_TIMEOUT)
-        handle = serve_pty(baud=115200)
+        # The demo's board runs the firmware the server is told about (stock by default).
+        handle = serve_pty(Emulator(EmulatorConfig(firmware=settings.firmware)), baud=115200)
         stack.callback(handle.close)
         app.state.emulator = handle
         url = handle.url
@@ -140,6 +154,8 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)
+    await _start_recording(app, settings, controller, stack)
+    await _start_foxglove(app, settings, controller, stack)
     app.state.ros2 = await _start_ros2(settings, controller, stack) if settings.ros2 else None
     # Started last, so it stops first: zero the robot and close the port, then stop viser,
     # then the emulator.
@@ -157,6 +173,70 @@ async def _start_ros2(settings: Settings, controller: RobotController,
     stack.push_async_callback(bridge.close)
     controller.bus.add_listener(bridge)
     return bridge
+
+
+async def _start_replay(app: FastAPI, settings: Settings,
+                        stack: contextlib.AsyncExitStack) -> None:
+    """A recording instead of a robot: a link never started, the player as its observer's
+    source, the same outputs (WS, scene) as live."""
+    from .recording.replay import Player
+
+    assert settings.replay is not None
+    link = RobotLink(f"replay:{settings.replay.name}", poll_hz=settings.poll_hz)
+    controller = RobotController(settings, link, asyncio.get_running_loop())
+    app.state.controller = controller
+    app.state.recording = None
+    stack.callback(controller.bus.stop)
+    app.state.odometry_fanout = OdometryFanout()
+    app.state.teleop = TeleopHub(controller)
+    controller.bus.add_listener(app.state.odometry_fanout)
+    controller.bus.add_listener(app.state.teleop)
+    app.state.viser_url = None
+    if settings.viser:
+        await _start_viser(app, settings, controller, stack)
+    link.connected = True  # the recording's link: the mode comes from its exchanges
+    player = await asyncio.to_thread(Player, settings.replay, controller,
+                                     speed=settings.replay_speed, tracker=link.tracker,
+                                     on_state=controller.on_state)
+    app.state.replay = player
+    player.begin()
+    stack.callback(player.close)
+
+
+async def _start_recording(app: FastAPI, settings: Settings, controller: RobotController,
+                           stack: contextlib.AsyncExitStack) -> None:
+    """Recording to MCAP (issue 16), when the record extra is installed; it stops after the
+    link, so the shutdown's zero is in the file."""
+    app.state.recording = None
+    try:
+        from .recording.service import install
+    except ImportError:
+        if settings.record:
+            raise RuntimeError("recording needs the record extra: "
+                               "pip install 'p3dx-web[record]'") from None
+        return
+    app.state.recording = await install(app, settings, controller, stack)
+
+
+async def _start_foxglove(app: FastAPI, settings: Settings, controller: RobotController,
+                          stack: contextlib.AsyncExitStack) -> None:
+    """Foxglove live on its own port, behind the access layer (needs foxglove-sdk)."""
+    app.state.foxglove = None
+    app.state.foxglove_url = None
+    if not settings.foxglove:
+        return
+    if importlib.util.find_spec("foxglove") is None:
+        log.warning("Foxglove live needs the record extra (pip install 'p3dx-web[record]'); "
+                    "not serving it")
+        return
+    from .addresses import PortInUse
+    from .foxglove.endpoint import start_foxglove
+
+    try:
+        await start_foxglove(app, settings, controller, stack)
+    except PortInUse as exc:  # taken since the CLI's check: one line, not a traceback
+        app.state.startup_error = exc
+        raise
 
 
 def _quiet_viser(host: str, port: int) -> Any:

@@ -16,6 +16,7 @@ from pydantic import ValidationError
 from .access import generate_token, is_loopback_host
 from .addresses import PortInUse, check_port_free, reachable_hosts
 from .app import create_app
+from .logs import configure_logging
 from .profile import ProfileError, load_requests
 from .ros2.environment import INSTALL_HINT as ROS2_HINT
 from .ros2.environment import available as ros2_available
@@ -44,6 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "socket://HOST:PORT (default /dev/ttyACM0)")
     source.add_argument("--demo", action="store_true",
                         help="drive a built-in emulated robot instead (no hardware needed)")
+    source.add_argument("--replay", metavar="FILE",
+                        help="serve a recording (MCAP) read-only instead of a robot")
+    parser.add_argument("--speed", type=float, dest="replay_speed", metavar="X",
+                        help="replay speed factor (default 1)")
     parser.add_argument("--host", metavar="ADDRESS",
                         help="address to listen on (default 127.0.0.1, this machine only; "
                              "0.0.0.0 for every network, which needs a token)")
@@ -56,9 +61,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="how often the robot is asked for its status (default 50)")
     parser.add_argument("--crc", choices=["on", "off"],
                         help="checksums on the serial line (default on)")
+    parser.add_argument("--firmware", choices=["stock", "fixed"],
+                        help="stock (default): the board cannot leave Run without a reset, so "
+                             "the server refuses Run → Config; fixed: a patched board")
     parser.add_argument("--profile", metavar="FILE",
-                        help="TOML file of robot/PID/LED settings sent to the robot in Config "
-                             "mode")
+                        help="TOML file of robot/PID/LED settings sent to the robot whenever it "
+                             "is next seen in Config mode (link up, power cycle, leaving "
+                             "Emergency)")
     parser.add_argument("--command-timeout", type=float, metavar="S",
                         help="seconds a velocity command lasts unless renewed (default 0.5)")
     parser.add_argument("--max-linear", type=float, metavar="M/S",
@@ -69,11 +78,22 @@ def build_parser() -> argparse.ArgumentParser:
                         help="speed-up limit (default 1.0)")
     parser.add_argument("--max-angular-accel", type=float, metavar="RAD/S²",
                         help="turn speed-up limit (default 3.0)")
+    parser.add_argument("--log-level", choices=["debug", "info", "warning", "error"],
+                        help="what the terminal log shows (default info)")
     parser.add_argument("--token", help="secret needed to drive or change anything")
     parser.add_argument("--private", action="store_true",
                         help="reading the state needs the token too")
     parser.add_argument("--allow-origin", action="append", metavar="URL",
                         help="another web page allowed to use the API (repeatable)")
+    parser.add_argument("--foxglove-port", type=int, metavar="PORT",
+                        help="Foxglove live WebSocket port (default 8765)")
+    parser.add_argument("--no-foxglove", dest="foxglove", action="store_false",
+                        help="no Foxglove live endpoint")
+    parser.add_argument("--foxglove-control", action="store_true",
+                        help="let Foxglove's Teleop panel drive and its services change the "
+                             "mode (same origin and token rules as the API)")
+    parser.add_argument("--record", metavar="DIR", dest="record_dir",
+                        help="record every frame to MCAP files in DIR from start-up")
     parser.add_argument("--ros2", action="store_true",
                         help="also run the ROS 2 node p3dx (needs the ros2 extra)")
     parser.add_argument("--ros2-domain-id", type=int, metavar="ID",
@@ -90,6 +110,8 @@ def settings_from_args(argv: list[str] | None) -> Settings:
     values: dict[str, Any] = vars(build_parser().parse_args(argv))
     if "crc" in values:
         values["crc"] = values["crc"] == "on"
+    if "record_dir" in values:
+        values["record"] = True
     settings = Settings(**values)
     if settings.token is None and not is_loopback_host(settings.host):
         settings = settings.model_copy(update={"token": generate_token()})
@@ -141,6 +163,22 @@ def _exit_cleanly(signum: int, frame: object) -> None:
     raise SystemExit(0)
 
 
+def _recording_problem(settings: Settings) -> str | None:
+    """Why --record or --replay cannot work (extra missing, unreadable file), else None."""
+    if not (settings.record or settings.replay is not None):
+        return None
+    try:
+        from .recording.replay import ReplayError, check
+    except ImportError:
+        return "recording and replay need the record extra: pip install 'p3dx-web[record]'"
+    if settings.replay is not None:
+        try:
+            check(settings.replay)
+        except ReplayError as exc:
+            return f"cannot replay {settings.replay}: {exc}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: exit 2 on bad settings, profile or a busy port, 1 if the server could not
     start otherwise."""
@@ -150,6 +188,11 @@ def main(argv: list[str] | None = None) -> int:
         messages = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'settings'}: {e['msg']}"
                              for e in exc.errors())
         print(f"p3dx-web: bad settings: {messages}", file=sys.stderr)
+        return 2
+    configure_logging(settings.log_level.upper())
+    problem = _recording_problem(settings)
+    if problem is not None:
+        print(f"p3dx-web: {problem}", file=sys.stderr)
         return 2
     signal.signal(signal.SIGTERM, _exit_cleanly)
     try:
@@ -161,6 +204,9 @@ def main(argv: list[str] | None = None) -> int:
         check_port_free(settings.host, settings.port, "--port")
         if settings.viser:
             check_port_free(settings.host, settings.viser_port, "--viser-port")
+        if settings.foxglove:
+            check_port_free(settings.host, settings.foxglove_port,
+                            "--foxglove-port (or --no-foxglove)")
         started = asyncio.run(serve(settings))
     except (ProfileError, PortInUse) as exc:
         print(f"p3dx-web: {exc}", file=sys.stderr)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 TELEOP = "teleop"
 REST = "rest"
+FOXGLOVE = "foxglove"
 ROS2 = "ros2"
 """Twist from the ROS 2 node (`--ros2`): below teleop (10), above REST (5)."""
 

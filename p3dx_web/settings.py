@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Self
+from typing import Literal, Self
 
 from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -12,6 +12,11 @@ HARDWARE_MAX_LINEAR = 1.2
 """m/s: the Pioneer-3DX's top speed; limits above it are refused at start-up."""
 HARDWARE_MAX_ANGULAR = 5.2
 """rad/s: about 300 °/s, the Pioneer-3DX's fastest turn."""
+
+DEFAULT_RECORD_MAX_BYTES = 128 << 20
+"""bytes: a recording rotates to a new file past this size (or past record_max_seconds)."""
+DEFAULT_RECORD_QUOTA_BYTES = 2 << 30
+"""bytes: the recordings directory's total; the oldest files are deleted beyond it."""
 
 
 class Settings(BaseSettings):
@@ -27,6 +32,8 @@ class Settings(BaseSettings):
     viser_port: int = Field(8080, ge=0, le=65535)
     poll_hz: float = Field(50.0, gt=0.0, le=140.0, allow_inf_nan=False)
     crc: bool = True
+    firmware: Literal["stock", "fixed"] = "stock"
+    """stock: the board's Run → Config is broken, so the server refuses it; fixed: allowed."""
     profile: Path | None = None
     command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
     transaction_timeout: float = Field(0.05, gt=0.0, le=1.0, allow_inf_nan=False)
@@ -34,9 +41,24 @@ class Settings(BaseSettings):
     max_angular: float = Field(2.0, gt=0.0, allow_inf_nan=False)
     max_linear_accel: float = Field(1.0, gt=0.0, allow_inf_nan=False)
     max_angular_accel: float = Field(3.0, gt=0.0, allow_inf_nan=False)
+    log_level: Literal["debug", "info", "warning", "error"] = "info"
     token: str | None = None
     private: bool = False
     allow_origin: list[str] = Field(default_factory=list)
+    foxglove: bool = True
+    """Serve Foxglove live on foxglove_port (needs the record extra: foxglove-sdk)."""
+    foxglove_port: int = Field(8765, ge=0, le=65535)
+    foxglove_control: bool = False
+    """Let allowed Foxglove connections drive, call services and set parameters."""
+    record: bool = False
+    """Record from start-up (the CLI's `--record DIR` sets this and record_dir)."""
+    record_dir: Path = Path("recordings")
+    record_max_bytes: int = Field(DEFAULT_RECORD_MAX_BYTES, ge=1 << 20)
+    record_max_seconds: float = Field(3600.0, gt=0.0, allow_inf_nan=False)
+    record_quota_bytes: int = Field(DEFAULT_RECORD_QUOTA_BYTES, ge=1 << 20)
+    replay: Path | None = None
+    """Serve a recording instead of a robot (read-only)."""
+    replay_speed: float = Field(1.0, gt=0.0, le=100.0, allow_inf_nan=False)
     ros2: bool = False
     ros2_command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
     ros2_domain_id: int | None = Field(None, ge=0, le=232)
@@ -55,5 +77,10 @@ class Settings(BaseSettings):
             raise ValueError(
                 f"max_angular {self.max_angular} rad/s is above the Pioneer-3DX's "
                 f"{HARDWARE_MAX_ANGULAR} rad/s"
+            )
+        if self.record_quota_bytes < self.record_max_bytes:
+            raise ValueError(
+                f"record_quota_bytes {self.record_quota_bytes} is below record_max_bytes "
+                f"{self.record_max_bytes}: one file would not fit"
             )
         return self

@@ -28,9 +28,9 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from protocol import ModeChangeConfig, ModeChangeRun, Request, Response, Result, result_name
+from protocol import Response, Result, result_name
 
-from .. import events
+from .. import actions, events
 from ..command import ROS2
 from ..link import LinkClosed, LinkTimeout
 from ..robot import CommandRefused, RobotController, consume
@@ -46,6 +46,10 @@ MAX_BACKLOG = 256 * 1024
 """bytes waiting for the node beyond which odometry is dropped (about 500 messages)."""
 DIAGNOSTICS_PERIOD = 1.0
 STOP_TIMEOUT = 5.0
+
+
+def _result(answer: Response) -> dict[str, Any]:
+    return {"ok": answer.result == Result.Ok, "result": result_name(int(answer.result))}
 
 
 class Ros2Bridge:
@@ -176,9 +180,7 @@ class Ros2Bridge:
         """Carry out one call and reply with the firmware's result (or why it never got there)."""
         reply: dict[str, Any] = {"t": "reply", "id": message.get("id")}
         try:
-            answer = await self._call(message)
-            name = result_name(int(answer.result))
-            reply.update(ok=answer.result == Result.Ok, result=name)
+            reply.update(await self._call(message))
         except ValidationError as exc:
             reply.update(ok=False, result="Invalid", detail="; ".join(
                 f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()))
@@ -192,16 +194,29 @@ class Ros2Bridge:
             reply.update(ok=False, result="Invalid", detail=repr(exc))
         self._write(reply)
 
-    async def _call(self, message: dict[str, Any]) -> Response:
+    async def _call(self, message: dict[str, Any]) -> dict[str, Any]:
+        """The reply's ok, result (the firmware's name) and detail, as the REST API decides."""
         kind = message["t"]
         if kind == "estop":
-            return await self.controller.emergency(bool(message["active"]), "ros2")
+            active = bool(message["active"])
+            answer = await self.controller.emergency(active, "ros2")
+            if answer is None:  # latched on the server; Emergency_Begin goes out on reconnect
+                return {"ok": True, "result": "LinkDown",
+                        "detail": "latched on the server; sent when the link returns"}
+            reply = _result(answer)
+            controller = self.controller
+            if not active and controller.arbiter.latched and controller.latch_source == "firmware":
+                reply.update(ok=False, detail=controller.health.needs_reset)  # stopped again
+            return reply
         if kind == "mode":
-            request: Request = ModeChangeRun() if message["mode"] == "run" else ModeChangeConfig()
-            return await self.controller.request(request)
+            mode = str(message["mode"])
+            changed = await actions.change_mode(self.controller, mode)
+            if changed is None:
+                return {"ok": True, "result": Result.Ok.name, "detail": actions.already(mode)}
+            return _result(changed)
         config = message["kind"]
         body = SCHEMAS[config].model_validate(nest(config, message["values"]))
-        return await self.controller.request(body.to_message())
+        return _result(await self.controller.request(body.to_message()))
 
     # ---- state out ----
 

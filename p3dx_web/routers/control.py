@@ -6,9 +6,11 @@ from typing import Any
 
 from fastapi import APIRouter
 from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
 
-from protocol import ModeChangeConfig, ModeChangeRun, Result
+from protocol import Result
 
+from .. import actions
 from ..command import REST
 from ..deps import AppSettings, Controller, ok_or_raise, result_body
 from ..schemas import (
@@ -29,31 +31,47 @@ REFUSED: dict[int | str, dict[str, Any]] = {
 
 
 @router.post("/mode", responses=REFUSED, response_model_exclude_none=True)
-async def set_mode(body: ModeRequest, controller: Controller) -> ModeAnswer:
+async def set_mode(body: ModeRequest, controller: Controller,
+                   settings: AppSettings) -> ModeAnswer:
     """ModeChange_Run (followed by SetVelocity(0, 0)) or ModeChange_Config.
 
     Asking for the mode already in force succeeds at once and sends nothing (`note` says so).
+    With the stock firmware (`--firmware stock`, the default) Run → Config is refused with
+    409 before the wire: the board cannot leave Run without a reset (firmware.md, item 1).
     """
-    if controller.link.connected and controller.mode.value == body.mode:
+    answer = await actions.change_mode(controller, body.mode)
+    if answer is None:
         return ModeAnswer(result=Result.Ok.name, code=int(Result.Ok),
-                          note=f"already in {body.mode} mode; nothing sent")
-    request = ModeChangeRun() if body.mode == "run" else ModeChangeConfig()
-    answer = ok_or_raise(await controller.request(request))
+                          note=actions.already(body.mode))
+    answer = ok_or_raise(answer, controller.health.needs_reset)
     return ModeAnswer(**result_body(answer))  # type: ignore[arg-type]
 
 
-@router.post("/emergency", responses=REFUSED)
-async def emergency(body: EmergencyRequest, controller: Controller) -> dict[str, Any]:
+@router.post("/emergency", responses=REFUSED, response_model=dict[str, Any])
+async def emergency(body: EmergencyRequest, controller: Controller) -> Any:
     """Latch the e-stop (goes out ahead of everything) or release it (zeroes the setpoint).
 
-    Latching always latches the server (even with the link down: it is sent on reconnect);
-    releasing needs the link. A release the firmware answers NotAvailable to (it was not in
-    Emergency) still releases the latch. `emergency.source`: `page:<client>` (a dashboard),
+    Latching always latches the server and answers 200: with the link down, `sent` is false,
+    the result null, and Emergency_Begin goes out first when the link returns. Releasing needs
+    the link. A release the firmware answers NotAvailable to (it was not in Emergency) still
+    releases the latch; one that takes a board that left Run by itself back to Config is
+    stopped again (409, `detail` says why). `emergency.source`: `page:<client>` (a dashboard),
     `api` (a REST client), `firmware` (the board's watchdog or button), or null.
     """
     source = f"page:{body.client}" if body.client else "api"
     answer = await controller.emergency(body.active, source)
-    return {**result_body(answer), "emergency": controller.emergency_state()}
+    if answer is None:
+        return {"result": None, "code": None, "sent": False, "emergency":
+                controller.emergency_state(), "detail": (
+                    "the link is down: the e-stop is latched on the server, and Emergency_Begin "
+                    "goes out first when the link returns")}
+    out: dict[str, Any] = {**result_body(answer), "sent": True,
+                           "emergency": controller.emergency_state()}
+    if not body.active and controller.arbiter.latched and controller.latch_source == "firmware":
+        # The server stopped it again itself: the release took it somewhere unsafe.
+        out["detail"] = controller.health.needs_reset
+        return JSONResponse(out, status_code=409)
+    return out
 
 
 @router.post("/velocity", responses=REFUSED)
@@ -78,8 +96,11 @@ async def velocity(
         raise RequestValidationError(errors)
     answer = ok_or_raise(await controller.command(REST, body.linear, body.angular))
     wire = controller.wire_command
+    warning = controller.health.warning
     return VelocityAnswer(
         **result_body(answer),  # type: ignore[arg-type]
         command=Command(linear=wire.linear, angular=wire.angular, source=wire.source),
         driving=controller.arbiter.output_source == REST,
+        configured=controller.health.configured,
+        warning=warning,
     )

@@ -19,7 +19,7 @@ SERVER_WITHOUT_ROS = textwrap.dedent("""
     from p3dx_web.app import create_app
     from p3dx_web.settings import Settings
     import p3dx_web.cli, p3dx_web.ros2.bridge, p3dx_web.ros2.environment  # server side only
-    with TestClient(create_app(Settings(demo=True, viser=False))) as client:
+    with TestClient(create_app(Settings(demo=True, viser=False, foxglove=False))) as client:
         assert client.get("/api/health").json()["status"] == "ok"
     print(sorted(m for m in sys.modules if m.split(".")[0] in ("rclpy", "rcl_interfaces")))
 """)
@@ -33,7 +33,7 @@ WITHOUT_THE_EXTRA = textwrap.dedent("""
             return None
     sys.meta_path.insert(0, NoRos())
     from p3dx_web.cli import main
-    sys.exit(main(["--demo", "--ros2", "--no-viser", "--port", "0"]))
+    sys.exit(main(["--demo", "--ros2", "--no-viser", "--no-foxglove", "--port", "0"]))
 """)
 
 

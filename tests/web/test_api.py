@@ -81,6 +81,14 @@ BAD_CONFIG = [
     ("/api/config/robot", {**ROBOT, "baseline": 1e39}),
     ("/api/config/robot", {**ROBOT, "baseline": "wide"}),
     ("/api/config/led", {**LED, "update_period": 0}),
+    # Accepted by the firmware, but its LED init then refuses Run until a reset (item 7)
+    ("/api/config/led", {**LED, "voltage_red": 0.0}),
+    ("/api/config/led", {**LED, "voltage_orange": -1.0}),
+    ("/api/config/led", {**LED, "voltage_red": 1e-46}),  # 0 as a float32
+    ("/api/config/led", {**LED, "voltage_hysteresis": -0.01}),
+    # Accepted, but stored as a negative i32 (item 12)
+    ("/api/config/robot", {**ROBOT, "ticks_per_revolution_left": 2**31}),
+    ("/api/config/robot", {**ROBOT, "ticks_per_revolution_right": 2**32 - 1}),
     ("/api/config/led", {**LED, "extra": 1}),
     ("/api/config/pid", {"left": GAINS, "right": GAINS}),
     ("/api/config/pid", {"left": GAINS, "right": GAINS, "cross": {**GAINS, "integral": 1e40}}),
@@ -160,17 +168,21 @@ def test_bad_velocity_is_422_and_nothing_is_sent(
     assert all((m.linear, m.angular) == (0.0, 0.0) for m in after)
 
 
-def test_forward_grows_x_and_left_turn_grows_theta(client: TestClient) -> None:
+def test_forward_grows_x_and_a_left_turn_is_ccw(client: TestClient) -> None:
     to_run(client)
     drive(client, 0.3, 0.0, 1.0)
     odometry = client.get("/api/odometry").json()
     assert odometry["pose"]["x"] > 0.1
     assert abs(odometry["pose"]["y"]) < 0.05
     assert odometry["frame_id"] == "odom" and odometry["child_frame_id"] == "base_link"
-    theta0 = odometry["pose"]["theta"]
     drive(client, 0.0, 1.0, 1.0)
     turned = client.get("/api/odometry").json()
-    assert turned["pose"]["theta"] > theta0 + 0.3
+    # The board turns left (CCW positive): right wheel forward, left back (ticks since the
+    # last status; the reported speed is one control tick's, 0 on about a third of them)...
+    assert turned["ticks"]["right"] > 0 > turned["ticks"]["left"]
+    # ...but its own heading moves only above ~7.3 rad/s (0.005 rad per 1465 Hz tick, firmware.md
+    # item 3), so the reported theta stays put; the quaternion follows whatever it reports.
+    assert abs(turned["pose"]["theta"]) < 0.05
     q = turned["pose"]["orientation"]
     assert q["z"] == pytest.approx(math.sin(turned["pose"]["theta"] / 2))
     assert q["w"] == pytest.approx(math.cos(turned["pose"]["theta"] / 2))

@@ -1,0 +1,30 @@
+"""Operations every control surface shares (REST, Foxglove, ROS 2): one rule, one place."""
+
+from __future__ import annotations
+
+from protocol import ModeChangeConfig, ModeChangeRun, Response
+
+from .firmware_guard import mode_change_refusal
+from .robot import CommandRefused, RobotController
+
+
+async def change_mode(controller: RobotController, mode: str) -> Response | None:
+    """ModeChange_Run or ModeChange_Config after the server's own checks.
+
+    None when the board is already in mode (nothing sent); CommandRefused when the server
+    refuses before the wire (Run → Config on the stock firmware).
+    """
+    if controller.link.connected and controller.mode.value == mode:
+        return None
+    if controller.link.connected:
+        refusal = mode_change_refusal(controller.settings.firmware, mode, controller.mode)
+        if refusal is not None:
+            raise CommandRefused(refusal)
+    request = ModeChangeRun() if mode == "run" else ModeChangeConfig()
+    return await controller.request(request)
+
+
+def already(mode: str) -> str:
+    """The note for a mode request that needed nothing."""
+    return f"already in {mode} mode; nothing sent"
+
