@@ -65,3 +65,17 @@ def test_run_mode_service_then_pid_parameter_refused_with_the_firmware_result(
     assert refused["reason"] == "Error_Command_NotAvailable"  # the firmware's answer in Run
     assert sent(ros_board, MessageType.Config_PID)[-1].left.proportional == 9.0  # it went out
     assert controller.config.pid == accepted
+
+
+def test_run_to_config_is_refused_before_the_wire_as_over_rest(
+    ros_client: TestClient, ros_board: EmulatorHandle, probe: RosProbe
+) -> None:
+    controller = controller_of(ros_client)
+    assert controller.mode.value == "run"
+    before = len(sent(ros_board, MessageType.ModeChange_Config))
+    answer = probe.ask("call", service="/p3dx/run_mode", data=False)
+    assert answer["success"] is False
+    assert answer["message"].startswith("Error_Command_NotAvailable: ")  # the server's guard
+    assert len(sent(ros_board, MessageType.ModeChange_Config)) == before
+    again = probe.ask("call", service="/p3dx/run_mode", data=True)
+    assert again["success"] is True and "nothing sent" in again["message"]
