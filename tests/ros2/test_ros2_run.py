@@ -47,6 +47,11 @@ def truth(board: EmulatorHandle) -> tuple[float, float, float]:
     return pose.x, pose.y, pose.theta
 
 
+def moved(now: dict[str, Any], then: dict[str, Any]) -> float:
+    """Distance between two odometry messages' positions."""
+    return math.hypot(now["pose"]["x"] - then["pose"]["x"], now["pose"]["y"] - then["pose"]["y"])
+
+
 def wait_at_rest(board: EmulatorHandle) -> tuple[float, float, float]:
     """Wait until the true pose stops changing (the robot may coast a little) and return it."""
     last = [truth(board)]
@@ -116,13 +121,15 @@ def test_twist_at_20_hz_drives_the_robot_and_it_stops_after_the_timeout(
 ) -> None:
     controller = controller_of(ros_client)
     start = truth(ros_board)
+    start_odometry = wait_for(lambda: controller.latest_odometry, what="odometry")
     probe.ask("drive", linear=0.3, angular=0.0, hz=20.0)
     wait_for(lambda: controller.wire_command.source == "ros2", timeout=60.0,
              what="ROS 2 driving (discovery)")
     wait_for(lambda: truth(ros_board)[0] - start[0] > 0.1, timeout=30.0,
              what="the robot moved forward")
-    odometry = controller.latest_odometry
-    assert odometry is not None and odometry["twist"]["linear"] > 0.05
+    # and the odometry saw it (its velocity can read 0 on one answer: firmware.md item 3)
+    wait_for(lambda: moved(controller.latest_odometry, start_odometry) > 0.05,
+             timeout=30.0, what="odometry moved")
     probe.ask("halt")  # stops publishing: no zero is sent by the probe
     wait_for(lambda: controller.arbiter.active_source(time.monotonic()) is None,
              timeout=10.0, what="the ROS 2 command expired")
