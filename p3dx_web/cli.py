@@ -17,7 +17,7 @@ from .access import generate_token, is_loopback_host
 from .addresses import PortInUse, check_port_free, reachable_hosts
 from .app import create_app
 from .logs import configure_logging
-from .profile import ProfileError, load_requests
+from .profile import ProfileError, check_demo_profile, load_error_model, load_requests
 from .ros2.environment import INSTALL_HINT as ROS2_HINT
 from .ros2.environment import available as ros2_available
 from .serving import bound_port, uvicorn_config
@@ -68,6 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="TOML file of robot/PID/LED settings sent to the robot whenever it "
                              "is next seen in Config mode (link up, power cycle, leaving "
                              "Emergency)")
+    parser.add_argument("--control-hz", type=float, metavar="HZ",
+                        help="the robot board's control-loop rate, for its odometry "
+                             "(default 96 MHz / 65536 = 1464.8)")
+    parser.add_argument("--demo-profile", metavar="FILE",
+                        help="with --demo: TOML whose [emulator] table is the emulated robot's "
+                             "physics (e.g. a true baseline other than the one it is told)")
     parser.add_argument("--command-timeout", type=float, metavar="S",
                         help="seconds a velocity command lasts unless renewed (default 0.5)")
     parser.add_argument("--max-linear", type=float, metavar="M/S",
@@ -198,6 +204,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if settings.profile is not None:
             load_requests(settings.profile)  # a bad profile stops us here, clearly
+            load_error_model(settings.profile)
+        if settings.demo_profile is not None:
+            check_demo_profile(settings.demo_profile)
         if settings.ros2 and not ros2_available():
             print(f"p3dx-web: {ROS2_HINT}", file=sys.stderr)
             return 2

@@ -192,3 +192,15 @@ class VelocityAnswer(ResultBody):
         "false: the PID gains in force are the firmware's power-up defaults, which do not move "
         "the robot; null: unknown (not set since the server found the board)"))
     warning: str | None = Field(None, description="why the robot may not move, if it may not")
+
+
+
+Coordinate = Annotated[float, Field(ge=-1e6, le=1e6, allow_inf_nan=False)]
+
+
+class OdometryReset(Strict):
+    """The host pose to restart from (m, m, rad; the origin when left out)."""
+
+    x: Coordinate = 0.0
+    y: Coordinate = 0.0
+    theta: Coordinate = 0.0

@@ -35,6 +35,13 @@ class Settings(BaseSettings):
     firmware: Literal["stock", "fixed"] = "stock"
     """stock: the board's Run → Config is broken, so the server refuses it; fixed: allowed."""
     profile: Path | None = None
+    demo_profile: Path | None = None
+    """With demo: a TOML whose `[emulator]` table is the emulated robot's physics."""
+    control_hz: float = Field(96e6 / 65536, gt=0.0, allow_inf_nan=False)
+    """Hz: the board's real control-loop rate (firmware.md), for the tick correction."""
+    repeated_counts: bool | None = None
+    """The firmware repeats each status's partial counts (firmware.md item 5); unset: as
+    `firmware` says (stock: yes, fixed: no)."""
     command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
     transaction_timeout: float = Field(0.05, gt=0.0, le=1.0, allow_inf_nan=False)
     max_linear: float = Field(0.75, gt=0.0, allow_inf_nan=False)
@@ -64,6 +71,13 @@ class Settings(BaseSettings):
     ros2_domain_id: int | None = Field(None, ge=0, le=232)
     ros2_args: str = ""
     """Extra ROS 2 arguments for the node, as after `--ros-args` (remaps, namespace)."""
+
+    @property
+    def counts_repeat(self) -> bool:
+        """Whether the reckoner corrects for repeated partial counts on this board."""
+        if self.repeated_counts is not None:
+            return self.repeated_counts
+        return self.firmware == "stock"
 
     @model_validator(mode="after")
     def _within_hardware(self) -> Self:
