@@ -36,7 +36,7 @@ from protocol import (
 )
 
 from . import events
-from .command import FOXGLOVE, REST, ROS2, TELEOP, CommandArbiter, SourceSpec, Twist
+from .command import FOXGLOVE, MOTION, REST, ROS2, TELEOP, CommandArbiter, SourceSpec, Twist
 from .events import EventBus
 from .firmware_guard import BoardHealth
 from .followups import MAY_DRIVE_IN_CONFIG
@@ -83,6 +83,7 @@ class RobotController:
         timeout = settings.command_timeout
         self.arbiter = CommandArbiter(
             {TELEOP: SourceSpec(10, timeout), FOXGLOVE: SourceSpec(9, timeout),
+             MOTION: SourceSpec(8, timeout),
              ROS2: SourceSpec(7, settings.ros2_command_timeout),
              REST: SourceSpec(5, timeout)},
             max_linear=settings.max_linear,
@@ -96,9 +97,9 @@ class RobotController:
         """The next status answer is the first since link-up (or a power cycle)."""
         self.wire_command = WireCommand()
         self.latest_odometry: dict[str, Any] | None = None
-        self.odometry = odometry or HostOdometry(
-            DEFAULT_ROBOT, control_hz=settings.control_hz,
-            repeated_counts=settings.counts_repeat)
+        self.motion: dict[str, Any] | None = None
+        """The current or last motion in short (`MotionRunner.summary`), on every odometry."""
+        self.odometry = odometry or self._fresh_odometry()
         """The host's pose estimate: the one pose every output shows (`odometry.py`)."""
         self.latch_source: str | None = None
         self._latches = 0
@@ -131,6 +132,13 @@ class RobotController:
 
     def command(self, source: str, linear: float, angular: float) -> asyncio.Future[Response]:
         """Record a command from source and push the arbiter's output to the wire now."""
+        now = self.hold(source, linear, angular)
+        with self._lock:
+            twist = self.arbiter.step(now)
+        return self._push(twist)
+
+    def hold(self, source: str, linear: float, angular: float) -> float:
+        """Record a command from source for the next poll to send (no extra frame); its time."""
         if self.arbiter.latched:
             raise CommandRefused("the emergency stop is latched; release it first")
         if not self.link.connected:
@@ -142,8 +150,7 @@ class RobotController:
         now = time.monotonic()
         with self._lock:
             self.arbiter.command(source, linear, angular, now)
-            twist = self.arbiter.step(now)
-        return self._push(twist)
+        return now
 
     def release(self, source: str) -> None:
         """Drop source's command at once (client gone); zero goes out if nothing else drives."""
@@ -224,10 +231,18 @@ class RobotController:
         self.bus.publish(events.LinkNotice(stamp, {"kind": kind, "message": message,
                                                    "stamp": stamp}))
 
-    def expect_first_status(self, fresh: bool) -> None:
-        """Whether the next status is the first after a link-up (its delta_millis dropped);
-        a replay says so when it starts over."""
-        self._first_status = fresh
+    def _fresh_odometry(self) -> HostOdometry:
+        return HostOdometry(DEFAULT_ROBOT, control_hz=self.settings.control_hz,
+                            repeated_counts=self.settings.counts_repeat)
+
+    def start_over(self, after_link_up: bool) -> None:
+        """A replay plays from its start again: the power-up configuration, a fresh host
+        estimate, and whether its first status follows a link-up (delta_millis dropped)."""
+        self.config = AcceptedConfig()
+        self.odometry = self._fresh_odometry()
+        self._first_status = after_link_up
+        if after_link_up:
+            self.odometry.on_link_up()
 
     async def power_cycle(self, power_cycle: Callable[[], object]) -> None:
         """Power-cycle the (emulated) board on the link thread; the link then re-learns it."""
@@ -348,6 +363,7 @@ class RobotController:
         command = self.wire_command
         message["command"] = {"linear": command.linear, "angular": command.angular,
                               "source": command.source}
+        message["motion"] = self.motion
         self.latest_odometry = message
         self.bus.publish(events.Odometry(stamp, message))
 
