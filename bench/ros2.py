@@ -28,18 +28,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import serial
-
-from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
-from emulator.transport import serve_pty
 from p3dx_web import events
 from p3dx_web.ros2.environment import node_environment
-from p3dx_web.settings import Settings
-from protocol import FRAME_SIZE, ProtocolError, decode
 
 from .common import Row, percentile
-from .latency import Rig, command_latencies
-from .rig import ROOT, enter_run, live_server, wait_for
+from .latency import Rig, command_latencies, rig
+from .rig import ROOT, wait_for
 
 POLL_HZ = 140.0
 """The top poll rate: the link is busy all the time, so any slowdown shows."""
@@ -138,51 +132,19 @@ class InProcessNode:
 @contextmanager
 def ros_rig(mode: str) -> Iterator[Rig]:
     """The latency bench's rig at POLL_HZ with ROS 2 as mode says."""
-    written: list[tuple[float, Any]] = []
-    original = serial.serial_for_url
-
-    def stamped_for_url(*args: Any, **kwargs: Any) -> Any:
-        port = original(*args, **kwargs)
-        write = port.write
-
-        def stamped_write(data: bytes) -> Any:
-            stamp = time.perf_counter()
-            if len(data) == FRAME_SIZE:
-                with contextlib.suppress(ProtocolError):
-                    written.append((stamp, decode(data)))
-            return write(data)
-
-        port.write = stamped_write
-        return port
-
-    serial.serial_for_url = stamped_for_url
-    try:
-        with serve_pty(Emulator(EmulatorConfig(watchdog_ms=600_000)), baud=115200) as handle:
-            values: dict[str, Any] = {
-                "serial": handle.url, "viser": False, "foxglove": False, "poll_hz": POLL_HZ,
-                "profile": DEMO_PROFILE_PATH, "command_timeout": 2.0,
-                "max_linear_accel": 1e4, "max_angular_accel": 1e4,
-                "ros2": mode == "node process", "ros2_domain_id": DOMAIN,
-                "transaction_timeout": 0.1,  # the emulator shares this process's GIL
-            }
-            with live_server(Settings(**values)) as (url, app):
-                controller = app.state.controller
-                wait_for(lambda: controller.link.ready and controller.mode.value == "config",
-                         what="config mode")
-                enter_run(url)
-                wait_for(lambda: controller.mode.value == "run", what="run mode")
-                if mode == "node process":
-                    wait_for(app.state.ros2.ready.is_set, timeout=60, what="ROS 2 node")
-                inproc = InProcessNode() if mode == "in-process" else None
-                if inproc is not None:
-                    controller.bus.add_listener(inproc)
-                try:
-                    yield Rig(written, url, app)
-                finally:
-                    if inproc is not None:
-                        controller.bus.remove_listener(inproc)
-    finally:
-        serial.serial_for_url = original
+    with rig(POLL_HZ, ros2=mode == "node process", ros2_domain_id=DOMAIN,
+             transaction_timeout=0.1) as r:  # the emulator shares this process's GIL
+        app = r.app
+        if mode == "node process":
+            wait_for(app.state.ros2.ready.is_set, timeout=60, what="ROS 2 node")
+        inproc = InProcessNode() if mode == "in-process" else None
+        if inproc is not None:
+            app.state.controller.bus.add_listener(inproc)
+        try:
+            yield r
+        finally:
+            if inproc is not None:
+                app.state.controller.bus.remove_listener(inproc)
 
 
 def exchanges_per_second(r: Rig, seconds: float) -> float:
