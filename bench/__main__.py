@@ -15,7 +15,8 @@ from pathlib import Path
 from .common import Row
 
 BENCHMARKS = ["codec", "link", "latency", "browser_latency", "fanout", "footprint",
-              "emulator", "recording", "foxglove", "odometry", "motion", "ros2"]
+              "emulator", "recording", "foxglove", "odometry", "motion", "calibration",
+              "ros2"]
 RESULTS = Path(__file__).with_name("RESULTS.md")
 TARGET = re.compile(r"target ([≥≤]) ([0-9.]+)")
 

@@ -22,6 +22,7 @@ from protocol import DEFAULT_ROBOT
 from . import __version__
 from .access import AccessMiddleware, AccessPolicy
 from .addresses import PortInUse
+from .calibration.wiring import make_calibration
 from .deps import EXCEPTION_HANDLERS
 from .docs import API_DESCRIPTION, TAGS, install_docs
 from .link import RobotLink
@@ -35,7 +36,17 @@ from .profile import (
     load_requests,
 )
 from .robot import RobotController
-from .routers import config, control, demo, motion, odometry, recording, replay, state
+from .routers import (
+    calibration,
+    config,
+    control,
+    demo,
+    motion,
+    odometry,
+    recording,
+    replay,
+    state,
+)
 from .scene_listener import SceneListener
 from .settings import Settings
 from .ws import OdometryFanout, TeleopHub
@@ -91,11 +102,12 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(state.router)
     app.include_router(config.router)
     app.include_router(control.router)
-    app.include_router(motion.router)
     app.include_router(odometry.router)
     app.include_router(demo.router)
     app.include_router(recording.router)
     app.include_router(replay.router)
+    app.include_router(motion.router)
+    app.include_router(calibration.router)
     app.include_router(ws_router)
     install_docs(app)
     install_method_not_allowed(app, [state.router, config.router, control.router])
@@ -178,6 +190,8 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     controller.bus.add_listener(app.state.teleop)
     app.state.motions = MotionRunner(controller)
     controller.bus.add_listener(app.state.motions)
+    app.state.calibration = make_calibration(app, settings, controller, app.state.motions)
+    stack.callback(app.state.calibration.abandon, "abandoned: the server is stopping")
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)

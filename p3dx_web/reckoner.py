@@ -128,6 +128,8 @@ class DeadReckoner:
         self._pending: Geometry | None = None
         self._use(geometry)
         self.answers = 0
+        self.wheel_ticks = (0.0, 0.0)
+        """Ticks counted since start (left, right), repeated partial counts corrected."""
         self._prev: tuple[float, float, float, float, float] | None = None
         """Previous answer: arrival stamp, board x, y, cos θ, sin θ."""
         self._prev_rates: tuple[float, float] | None = None
@@ -142,6 +144,11 @@ class DeadReckoner:
     def geometry(self) -> Geometry:
         """The geometry in force (a pending one applies from the next answer)."""
         return self._geometry
+
+    @property
+    def latest_geometry(self) -> Geometry:
+        """The geometry last set: the pending one if it has not applied yet."""
+        return self._pending or self._geometry
 
     def set_geometry(self, geometry: Geometry) -> None:
         """The board accepted a new Config_Robot: use it from the next answer on."""
@@ -206,6 +213,7 @@ class DeadReckoner:
             else:
                 left, right = float(raw_left), float(raw_right)
         d_left, d_right = left * self._m_left, right * self._m_right
+        self.wheel_ticks = (self.wheel_ticks[0] + left, self.wheel_ticks[1] + right)
         b = self._baseline
         if link_up:  # the board may have reset meanwhile: its pose proves nothing
             self.gaps += 1

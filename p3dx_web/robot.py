@@ -252,6 +252,7 @@ class RobotController:
             self.health.powered_up()
             self.link.followups.left_run_by_itself = False
             self._first_status = True
+            self.odometry.on_link_up()  # the board's counts restart from zero
             log.warning("the board was power-cycled: re-learning its mode")
 
         await asyncio.wrap_future(self.link.run_on_link(action))

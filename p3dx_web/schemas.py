@@ -196,7 +196,6 @@ class VelocityAnswer(ResultBody):
     warning: str | None = Field(None, description="why the robot may not move, if it may not")
 
 
-
 Coordinate = Annotated[float, Field(ge=-1e6, le=1e6, allow_inf_nan=False)]
 
 
