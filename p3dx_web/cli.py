@@ -18,6 +18,8 @@ from .addresses import PortInUse, check_port_free, reachable_hosts
 from .app import create_app
 from .logs import configure_logging
 from .profile import ProfileError, check_demo_profile, load_error_model, load_requests
+from .ros2.environment import INSTALL_HINT as ROS2_HINT
+from .ros2.environment import available as ros2_available
 from .serving import bound_port, uvicorn_config
 from .settings import Settings
 
@@ -98,6 +100,14 @@ def build_parser() -> argparse.ArgumentParser:
                              "mode (same origin and token rules as the API)")
     parser.add_argument("--record", metavar="DIR", dest="record_dir",
                         help="record every frame to MCAP files in DIR from start-up")
+    parser.add_argument("--ros2", action="store_true",
+                        help="also run the ROS 2 node p3dx (needs the ros2 extra)")
+    parser.add_argument("--ros2-domain-id", type=int, metavar="ID",
+                        help="ROS_DOMAIN_ID for the node (default: the environment's)")
+    parser.add_argument("--ros2-command-timeout", type=float, metavar="S",
+                        help="seconds a ROS 2 Twist lasts unless renewed (default 0.5)")
+    parser.add_argument("--ros2-args", metavar="ARGS",
+                        help='ROS 2 node arguments, e.g. "-r __ns:=/robot1"')
     return parser
 
 
@@ -197,6 +207,9 @@ def main(argv: list[str] | None = None) -> int:
             load_error_model(settings.profile)
         if settings.demo_profile is not None:
             check_demo_profile(settings.demo_profile)
+        if settings.ros2 and not ros2_available():
+            print(f"p3dx-web: {ROS2_HINT}", file=sys.stderr)
+            return 2
         check_port_free(settings.host, settings.port, "--port")
         if settings.viser:
             check_port_free(settings.host, settings.viser_port, "--viser-port")

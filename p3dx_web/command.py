@@ -21,6 +21,8 @@ MOTION = "motion"
 """A motion the server runs itself (`motion_runner`): below teleop, above REST."""
 REST = "rest"
 FOXGLOVE = "foxglove"
+ROS2 = "ros2"
+"""Twist from the ROS 2 node (`--ros2`): below teleop (10), above REST (5)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -36,7 +36,7 @@ from protocol import (
 )
 
 from . import events
-from .command import FOXGLOVE, MOTION, REST, TELEOP, CommandArbiter, SourceSpec, Twist
+from .command import FOXGLOVE, MOTION, REST, ROS2, TELEOP, CommandArbiter, SourceSpec, Twist
 from .events import EventBus
 from .firmware_guard import BoardHealth
 from .followups import MAY_DRIVE_IN_CONFIG
@@ -84,6 +84,7 @@ class RobotController:
         self.arbiter = CommandArbiter(
             {TELEOP: SourceSpec(10, timeout), FOXGLOVE: SourceSpec(9, timeout),
              MOTION: SourceSpec(8, timeout),
+             ROS2: SourceSpec(7, settings.ros2_command_timeout),
              REST: SourceSpec(5, timeout)},
             max_linear=settings.max_linear,
             max_angular=settings.max_angular,

@@ -66,6 +66,11 @@ class Settings(BaseSettings):
     replay: Path | None = None
     """Serve a recording instead of a robot (read-only)."""
     replay_speed: float = Field(1.0, gt=0.0, le=100.0, allow_inf_nan=False)
+    ros2: bool = False
+    ros2_command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
+    ros2_domain_id: int | None = Field(None, ge=0, le=232)
+    ros2_args: str = ""
+    """Extra ROS 2 arguments for the node, as after `--ros-args` (remaps, namespace)."""
 
     @property
     def counts_repeat(self) -> bool:
