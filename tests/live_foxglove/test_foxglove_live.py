@@ -246,3 +246,24 @@ def test_status_lines_say_what_stops_the_robot(board: EmulatorHandle) -> None:
             fox.pump_until(lambda: any(t["op"] == "removeStatus" for t in fox.texts), 5.0)
         finally:
             fox.close()
+
+
+def test_foxglove_input_cancels_a_motion_that_then_stays_stopped(board: EmulatorHandle) -> None:
+    """Foxglove outranks motions: its input is a person taking over; when the panel lets go
+    the motion must not resume (found by the second safety review)."""
+    with fox_server(board, foxglove_control=True) as (client, url):
+        to_run(client)
+        assert client.post("/api/motion", json={"kind": "drive", "distance": 3.0}).status_code \
+            == 202
+        wait_for(lambda: moving_setpoints(board), what="the motion driving")
+        fox = FoxClient.open(url)
+        try:
+            fox.advertise_twist(7)
+            drive(fox, 0.5, linear=0.0)
+            status = client.get("/api/motion").json()
+            assert status["state"] == "cancelled" and "foxglove" in status["reason"], status
+            fox.send({"op": "unadvertise", "channelIds": [7]})
+            fox.pump(1.0)
+        finally:
+            fox.close()
+        assert not moving_setpoints(board)
