@@ -41,7 +41,7 @@ PositiveF32 = Annotated[float, Field(gt=0.0, allow_inf_nan=False,
                         AfterValidator(_fits_float32)]
 
 
-def _integral_float_as_int(value: Any) -> Any:
+def integral_float_as_int(value: Any) -> Any:
     """19150.0 is the JSON integer 19150 (JSON Schema agrees); 1.5, "2" and true stay refused."""
     if isinstance(value, float) and value.is_integer():
         return int(value)
@@ -49,11 +49,11 @@ def _integral_float_as_int(value: Any) -> Any:
 
 
 PositiveU32 = Annotated[int, Field(gt=0, le=U32_MAX, strict=True),
-                        BeforeValidator(_integral_float_as_int)]
+                        BeforeValidator(integral_float_as_int)]
 TicksPerRevolution = Annotated[
     int, Field(gt=0, le=I32_MAX, strict=True,
                description="below 2^31: the firmware stores it as a signed 32-bit value"),
-    BeforeValidator(_integral_float_as_int)]
+    BeforeValidator(integral_float_as_int)]
 LedVoltage = Annotated[float, Field(ge=F32_MIN_POSITIVE, le=F32_MAX, allow_inf_nan=False,
                                     description="V, above 0 (as a float32): the firmware stores"
                                                 " 0 or less but then cannot enter Run until reset")]

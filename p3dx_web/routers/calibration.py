@@ -7,10 +7,10 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import PlainTextResponse
-from pydantic import Field
+from pydantic import BeforeValidator, Field
 
 from ..calibration.session import Calibration
-from ..schemas import Strict
+from ..schemas import Strict, integral_float_as_int
 
 router = APIRouter(prefix="/api/calibration", tags=["calibration"])
 Measure = Literal["truth", "operator"]
@@ -21,7 +21,7 @@ class SquaresRequest(Strict):
     """UMBmark: `runs` squares of side `side` m clockwise, then as many counter-clockwise."""
 
     side: Annotated[float, Field(ge=0.3, le=10.0, allow_inf_nan=False)] = 2.0
-    runs: Annotated[int, Field(ge=1, le=20)] = 5
+    runs: Annotated[int, Field(ge=1, le=20), BeforeValidator(integral_float_as_int)] = 5
     measure: Measure = "operator"
 
 
@@ -121,7 +121,9 @@ async def apply(calibration: Procedure) -> dict[str, Any]:
     return calibration.status()
 
 
-@router.get("/profile.toml", response_class=PlainTextResponse)
+@router.get("/profile.toml", response_class=PlainTextResponse, responses={
+    200: {"content": {"application/toml": {"schema": {"type": "string"}}},
+          "description": "the profile as TOML"}})
 async def profile_toml(calibration: Procedure) -> PlainTextResponse:
     """The profile the board gets at its next Config, as TOML (the corrected [robot] in it)."""
     store = calibration.profile
