@@ -350,14 +350,15 @@ def test_refused_outside_run(board: EmulatorHandle) -> None:
                    for m in sent(board, MessageType.Run_SetVelocity))
 
 
-def test_an_odometry_reset_under_a_motion_fails_it(rig: tuple[TestClient, Recorder]) -> None:
+def test_an_odometry_reset_under_a_motion_is_refused(rig: tuple[TestClient, Recorder]) -> None:
+    """A reset would move the frame the motion closes on (small ones would go unnoticed and
+    the robot overshoot): refused, and the motion goes on undisturbed."""
     client, _ = rig
-    start(client, {"kind": "drive", "distance": 3.0})
+    start(client, {"kind": "drive", "distance": 0.5})
     under_way(client, 0.1)
-    assert client.post("/api/odometry/reset", json={"x": 5.0, "y": 0.0, "theta": 0.0}).is_success
-    status = finish(client, timeout=5)
-    assert status["state"] == "failed"
-    assert status["reason"].startswith("the pose jumped 4.") and "reset" in status["reason"]
+    refused = client.post("/api/odometry/reset", json={"x": 5.0, "y": 0.0, "theta": 0.0})
+    assert refused.status_code == 409
+    assert finish(client)["state"] == "done"
 
 
 def test_a_silent_board_fails_it(rig: tuple[TestClient, Recorder], board: EmulatorHandle) -> None:
