@@ -123,6 +123,9 @@ def driving(dashboard: Page, server: Server) -> Iterator[Page]:
         response = server.post("/api/mode", {"mode": "run"})
         assert response.status_code == 200, (response.text, server.state())
     wait_until(lambda: dashboard.get_by_test_id("mode-value").inner_text() == "run", 10, "run mode")
+    # "yours" only once the page itself could drive now (Run, link up, no e-stop): keys
+    # pressed before that are ignored by design
+    dashboard.locator('[data-testid="driver-status"][data-seat="yours"]').wait_for(timeout=20_000)
     wait_until(lambda: server.http.get("/api/odometry").status_code == 200, 20, "odometry")
     wait_until(server.is_stopped, 10, "robot stopped before the test")
     yield dashboard
