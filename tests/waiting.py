@@ -1,4 +1,5 @@
-"""The one polling helper the tests share: wait for a condition, fail the test if it never holds."""
+"""What the tests share: the one polling helper (wait for a condition, fail the test if it never
+holds) and a bus listener keeping every odometry message."""
 
 from __future__ import annotations
 
@@ -22,3 +23,20 @@ def wait_for(predicate: Callable[[], Any], timeout: float = 5.0, what: str = "co
         if time.monotonic() > deadline:
             pytest.fail(f"timed out after {timeout} s waiting for {what} (last: {value!r})")
         time.sleep(interval)
+
+
+class OdometryCollector:
+    """A test-side bus listener: every odometry message the server published, in order."""
+
+    def __init__(self) -> None:
+        from p3dx_web import events
+
+        self.accepts: tuple[type[events.Event], ...] = (events.Odometry,)
+        self.messages: list[dict[str, Any]] = []
+
+    def on_event(self, event: Any) -> None:
+        """Keep the message."""
+        self.messages.append(event.message)
+
+    def stop(self) -> None:
+        """Nothing to release."""

@@ -15,29 +15,13 @@ import pytest
 from fastapi.testclient import TestClient
 
 from emulator.transport import EmulatorHandle
-from p3dx_web import events
 from protocol import MessageType
 from tests.ros2.conftest import RosProbe, controller_of, to_run
-from tests.waiting import wait_for
+from tests.waiting import OdometryCollector, wait_for
 from tests.web.conftest import BASE_URL, sent
 
 SAME_ORIGIN = {"origin": BASE_URL, "host": BASE_URL.split("//")[1]}
 
-
-class OdometryRecorder:
-    """Test-side bus listener: every odometry message the server published."""
-
-    accepts = (events.Odometry,)
-
-    def __init__(self) -> None:
-        self.messages: list[dict[str, Any]] = []
-
-    def on_event(self, event: events.Event) -> None:
-        assert isinstance(event, events.Odometry)
-        self.messages.append(event.message)
-
-    def stop(self) -> None:
-        pass
 
 
 def truth(board: EmulatorHandle) -> tuple[float, float, float]:
@@ -84,7 +68,7 @@ def test_odometry_one_message_per_status_answer_with_rep105_frames(
     controller = controller_of(ros_client)
     probe.ask("drive", linear=0.0, angular=0.8, hz=20.0)  # turning: the ticks change
     wait_for(lambda: controller.wire_command.source == "ros2", timeout=60.0, what="ROS 2 turning")
-    recorder = OdometryRecorder()
+    recorder = OdometryCollector()
     controller.bus.add_listener(recorder)
     try:
         got = probe.ask("odometry", n=60)["messages"]

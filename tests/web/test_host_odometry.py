@@ -18,9 +18,9 @@ from fastapi.testclient import TestClient
 
 from emulator import Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty
-from p3dx_web import events
 from p3dx_web.odometry import repeats_counts
 from p3dx_web.settings import Settings
+from tests.waiting import OdometryCollector
 from tests.web.conftest import controller_of, running_client, server_settings, wait_for
 
 FIXED = {"firmware": "fixed"}  # Run → Config works on a fixed board (stock: it cannot leave Run)
@@ -49,21 +49,6 @@ def board() -> Iterator[EmulatorHandle]:
     yield handle
     handle.close()
 
-
-class Collector:
-    """A bus listener keeping every odometry message (exactly what /ws/odometry sends)."""
-
-    accepts = (events.Odometry,)
-
-    def __init__(self) -> None:
-        self.messages: list[dict[str, Any]] = []
-
-    def on_event(self, event: events.Event) -> None:
-        assert isinstance(event, events.Odometry)
-        self.messages.append(event.message)
-
-    def stop(self) -> None:
-        pass
 
 
 def run_mode(client: TestClient) -> None:
@@ -131,7 +116,7 @@ def test_lost_answers_counted_bridged_and_inflating_covariance(board: EmulatorHa
     # with the curvature either side, which a start or stop inside it would change).
     with running_client(settings_for(board, command_timeout=2.0)) as client:
         controller = controller_of(client)
-        collector = Collector()
+        collector = OdometryCollector()
         controller.bus.add_listener(collector)
         run_mode(client)
         with board.lock:  # about 2 % of the board's answers arrive with a bad CRC
