@@ -224,7 +224,7 @@ async def _start_replay(app: FastAPI, settings: Settings,
 
     assert settings.replay is not None
     link = RobotLink(f"replay:{settings.replay.name}", poll_hz=settings.poll_hz)
-    controller = RobotController(settings, link, asyncio.get_running_loop())
+    controller = RobotController(settings, link, asyncio.get_running_loop(), replaying=True)
     app.state.controller = controller
     app.state.recording = None
     stack.callback(controller.bus.stop)
@@ -238,8 +238,7 @@ async def _start_replay(app: FastAPI, settings: Settings,
     link.connected = True  # the recording's link: the mode comes from its exchanges
     player = await asyncio.to_thread(Player, settings.replay, controller,
                                      speed=settings.replay_speed, tracker=link.tracker,
-                                     on_state=controller.on_state,
-                                     on_restart=controller.start_over)
+                                     on_state=controller.on_state)
     controller.on_state()
     app.state.replay = player
     player.begin()

@@ -120,6 +120,21 @@ class ConfigAccepted(Event):
     values: dict[str, Any]
 
 
+@dataclass(frozen=True, slots=True)
+class OdometryOrigin(Event):
+    """The host estimate's whole state (`HostOdometry.state()`), so that a replay continues
+    from it exactly: at a recording's start, after a reset, after the link lost sight of the
+    board. `reason` says which; `mode` is the firmware mode then; `first_status` whether the
+    next status answer is the first since link-up (its `delta_ms` is then not believed);
+    `seq` the last odometry message's sequence number."""
+
+    reason: str
+    state: dict[str, Any]
+    mode: str
+    first_status: bool
+    seq: int
+
+
 class Listener(Protocol):
     """An output: `on_event` runs on the loop thread and must not block; `stop` once at the end."""
 
@@ -143,6 +158,8 @@ class EventBus:
         self._listeners: list[Listener] = []
         self._by_kind: dict[type[Event], tuple[Listener, ...]] = {}
         self._lock = threading.Lock()
+        self.muted = False
+        """While True, publish drops every event (a replay fast-forwarding to a seek)."""
 
     @property
     def listeners(self) -> tuple[Listener, ...]:
@@ -175,7 +192,7 @@ class EventBus:
 
     def publish(self, event: Event) -> None:
         """Deliver event on the loop thread (from any thread; dropped if the loop is closed)."""
-        if not self._targets(type(event)):
+        if self.muted or not self._targets(type(event)):
             return
         try:
             running = asyncio.get_running_loop()

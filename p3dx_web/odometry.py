@@ -36,19 +36,22 @@ class HostOdometry:
         """Status exchanges that drew no answer since start (the gaps count is since reset)."""
         self.resets = 0
         """How many times the host pose was reset (each starts a new odom frame)."""
+        self.last_input: float | None = None
+        """Stamp of the last exchange that moved the estimate (an answer, or a lost one)."""
 
     def on_config(self, robot: ConfigRobot) -> None:
         """The board accepted this geometry: it applies from the next answer."""
         with self._lock:
             self.reckoner.set_geometry(Geometry.of(robot))
 
-    def on_lost(self, *, exchange: bool = True) -> None:
-        """A status exchange in Run drew no (good) answer, or (exchange=False) the link went
-        down or stalled: the board may have restarted its counts; bridge to the next answer."""
+    def on_lost(self, stamp: float | None = None) -> None:
+        """A status exchange in Run (at stamp) drew no (good) answer, or (stamp None) the link
+        went down or stalled: the board may have restarted its counts; bridge to the next."""
         with self._lock:
             self._lost += 1
-            if exchange:
+            if stamp is not None:
                 self.lost_total += 1
+                self.last_input = stamp
 
     def on_link_up(self) -> None:
         """The board went through Config (ModeChange_Run restarts its counts): the next
@@ -61,6 +64,7 @@ class HostOdometry:
         with self._lock:
             lost, self._lost = self._lost, 0
             link_up, self._link_up = self._link_up, False
+            self.last_input = stamp
             try:
                 self.reckoner.feed(status, stamp, lost=lost, link_up=link_up)
             except (ArithmeticError, ValueError):  # never stop the link over one odd answer
@@ -68,6 +72,27 @@ class HostOdometry:
             message = odometry_message(self.reckoner, status, stamp, seq)
             message["resets"] = self.resets
             return message
+
+    def state(self) -> dict[str, Any]:
+        """The whole estimate, JSON-ready: a replay continues from it exactly (`restore`);
+        `after` is the stamp of the last exchange it has taken in (None: none yet)."""
+        with self._lock:
+            return {"after": self.last_input, "reckoner": self.reckoner.state(),
+                    "lost": self._lost, "link_up": self._link_up,
+                    "lost_total": self.lost_total, "resets": self.resets}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Continue from a `state()` (ValueError, KeyError or TypeError, and nothing changed,
+        if it is not one)."""
+        reckoner = DeadReckoner()
+        reckoner.restore(state["reckoner"])
+        counts = (int(state["lost"]), bool(state["link_up"]), int(state["lost_total"]),
+                  int(state["resets"]))
+        after = None if state["after"] is None else float(state["after"])
+        with self._lock:
+            self.reckoner = reckoner
+            self._lost, self._link_up, self.lost_total, self.resets = counts
+            self.last_input = after
 
     def reset(self, x: float = 0.0, y: float = 0.0, theta: float = 0.0) -> Pose:
         """Set the host pose and clear its covariance and gap count (the board's pose stays)."""

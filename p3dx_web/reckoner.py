@@ -35,7 +35,8 @@ propagated through the arc's Jacobians; z, roll and pitch are exact for a planar
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import Any
 
 from protocol import DEFAULT_ROBOT, ConfigRobot, Response
 
@@ -170,6 +171,37 @@ class DeadReckoner:
         self.gaps = 0
         self._cov = [0.0] * 6
         """Upper triangle of the (x, y, θ) covariance: xx, xy, xθ, yy, yθ, θθ."""
+
+    # ---- its whole state, for a replay to continue from ----
+
+    def state(self) -> dict[str, Any]:
+        """Everything the next answer's update depends on, as JSON-ready values (floats
+        round-trip exactly through JSON)."""
+        return {"x": self.x, "y": self.y, "theta_unwrapped": self.theta_unwrapped,
+                "cov": list(self._cov), "gaps": self.gaps, "answers": self.answers,
+                "wheel_ticks": list(self.wheel_ticks), "linear": self.linear,
+                "angular": self.angular, "half_period": self._half_period,
+                "errors": asdict(self.errors), "geometry": asdict(self._geometry),
+                "pending": asdict(self._pending) if self._pending else None,
+                "prev": _listed(self._prev), "prev_rates": _listed(self._prev_rates),
+                "twist_inputs": _listed(self._twist_inputs)}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Continue from a `state()` (ValueError/KeyError/TypeError if it is not one)."""
+        self.errors = ErrorModel(**state["errors"])
+        self._k_left, self._k_right = self.errors.k_left, self.errors.k_right
+        self._half_period = float(state["half_period"])
+        self._use(Geometry(**state["geometry"]))
+        self._pending = Geometry(**state["pending"]) if state["pending"] else None
+        self.reset(state["x"], state["y"], state["theta_unwrapped"])
+        self._cov = [float(v) for v in state["cov"]]
+        self.gaps, self.answers = int(state["gaps"]), int(state["answers"])
+        left, right = state["wheel_ticks"]
+        self.wheel_ticks = (float(left), float(right))
+        self.linear, self.angular = float(state["linear"]), float(state["angular"])
+        self._prev = _tupled(state["prev"], 5)  # type: ignore[assignment]
+        self._prev_rates = _tupled(state["prev_rates"], 2)  # type: ignore[assignment]
+        self._twist_inputs = _tupled(state["twist_inputs"], 5)  # type: ignore[assignment]
 
     # ---- the update ----
 
@@ -342,3 +374,15 @@ class DeadReckoner:
         out = [0.0] * 36
         out[0], out[5], out[30], out[35] = vv, vw, vw, ww
         return out
+
+
+def _listed(values: tuple[float, ...] | None) -> list[float] | None:
+    return list(values) if values is not None else None
+
+
+def _tupled(values: list[float] | None, size: int) -> tuple[float, ...] | None:
+    if values is None:
+        return None
+    if len(values) != size:
+        raise ValueError(f"expected {size} numbers, got {values!r}")
+    return tuple(float(v) for v in values)

@@ -75,8 +75,11 @@ class RobotController:
     """Everything the routers need: requests, commands, e-stop, latest odometry, fan-out."""
 
     def __init__(self, settings: Settings, link: RobotLink, loop: asyncio.AbstractEventLoop,
-                 *, odometry: HostOdometry | None = None):
+                 *, odometry: HostOdometry | None = None, replaying: bool = False):
         self.settings = settings
+        self.replaying = replaying
+        """Fed by a replay: what the link lost sight of comes from the recording's
+        `OdometryOrigin`s, not from this (link-less) server's own state changes."""
         self.link = link
         self._loop = loop
         self._lock = threading.Lock()
@@ -240,12 +243,15 @@ class RobotController:
         return HostOdometry(DEFAULT_ROBOT, control_hz=self.settings.control_hz,
                             repeated_counts=self.settings.counts_repeat)
 
-    def start_over(self, after_link_up: bool) -> None:
-        """A replay plays from its start again: the power-up configuration, a fresh host
-        estimate, and whether its first status follows a link-up (delta_millis dropped)."""
-        self.config = AcceptedConfig()
+    def start_over(self, config: AcceptedConfig, after_link_up: bool) -> None:
+        """A replay plays from its start again: the configuration the recording started
+        with, a fresh host estimate (an origin restores the recorded one), and whether its
+        first status follows a link-up (delta_millis dropped)."""
+        self.config = config
         self.odometry = self._fresh_odometry()
-        self._first_status = after_link_up
+        self.odometry.on_config(config.robot)
+        self._first_status, self._seq = after_link_up, 0
+        self.latest_odometry = None
         if after_link_up:
             self.odometry.on_link_up()
 
@@ -258,6 +264,7 @@ class RobotController:
             self.link.followups.left_run_by_itself = False
             self._first_status = True
             self.odometry.on_link_up()  # the board's counts restart from zero
+            self.publish_origin("power_cycle")
             log.warning("the board was power-cycled: re-learning its mode")
 
         await asyncio.wrap_future(self.link.run_on_link(action))
@@ -276,13 +283,15 @@ class RobotController:
 
     # ---- the link's observer (link thread) ----
 
-    def on_exchange(self, request: Request, answer: Response | None, stamp: float) -> None:
-        """Config accepted, command on the wire, odometry: each becomes an event."""
+    def on_exchange(self, request: Request, answer: Response | None, stamp: float,
+                    source: str | None = None) -> None:
+        """Config accepted, command on the wire, odometry: each becomes an event (source: a
+        replay's recorded source of a velocity command; live, the arbiter knows it)."""
         if self.bus.wants(events.Exchange):
             self.bus.publish(events.Exchange(stamp, request, answer))
         if answer is None:
             if request.type in STATUS_TYPES and self.link.mode is RobotMode.RUN:
-                self.odometry.on_lost()  # the board may have answered and restarted its counts
+                self.odometry.on_lost(stamp)  # the board may have answered; counts restarted
             return
         reason = self.health.observe(request, answer)
         if reason is not None:
@@ -297,12 +306,12 @@ class RobotController:
             self.bus.publish(events.ConfigAccepted(stamp, kind,  # type: ignore[arg-type]
                                                    _fields(request)))
         if isinstance(request, RunSetVelocity):
-            with self._lock:
-                output, source = self.arbiter.output, self.arbiter.output_source
-            mine = (request.linear, request.angular) == (output.linear, output.angular)
-            self.wire_command = WireCommand(
-                request.linear, request.angular, source if mine else "server"
-            )
+            if source is None:
+                with self._lock:
+                    output, output_source = self.arbiter.output, self.arbiter.output_source
+                mine = (request.linear, request.angular) == (output.linear, output.angular)
+                source = output_source if mine else "server"
+            self.wire_command = WireCommand(request.linear, request.angular, source)
             if ok:
                 self.bus.publish(events.CommandSent(stamp, request.linear, request.angular,
                                                     self.wire_command.source))
@@ -311,8 +320,9 @@ class RobotController:
 
     def on_state(self) -> None:
         """The link came up, went down, or the mode changed: zero, and tell the outputs."""
+        lost_sight = False
         if not self.link.connected or self.link.mode is not RobotMode.RUN:
-            self._odometry_continuity(self.mode)
+            lost_sight = self._odometry_continuity(self.mode)
             with self._lock:
                 self.arbiter.clear()  # nothing resumes by itself after this
                 self.arbiter.mark_zero_pending()
@@ -327,22 +337,52 @@ class RobotController:
             self._seen_connected = connected
             if connected:  # a new link: what was set on the board before is not known
                 self.health.lost_track()
-                self._first_status = True
+                self._first_status = lost_sight = True
             self.bus.publish(events.LinkStatus(stamp, connected, self.link.url,
                                                None if connected else self.link.last_error))
         if mode is not self._seen_mode:
             previous, self._seen_mode = self._seen_mode, mode
             self.bus.publish(events.ModeChanged(stamp, mode.value, previous.value))
+        if lost_sight:
+            self.publish_origin("lost_sight")
         self.bus.publish(events.StateChanged(stamp))
 
-    def _odometry_continuity(self, mode: RobotMode) -> None:
-        """What the next status answer continues from, by what the server lost sight of."""
+    def _odometry_continuity(self, mode: RobotMode) -> bool:
+        """What the next status answer continues from, by what the server lost sight of;
+        whether it changed (a replay takes this from the recording instead)."""
+        if self.replaying:
+            return False
         if mode is RobotMode.CONFIG:
             self.odometry.on_link_up()  # ModeChange_Run restarts the counts; ms are unknown
-        elif mode is RobotMode.UNKNOWN:
+            return True
+        if mode is RobotMode.UNKNOWN:
             # down or stalled: answers may be gone; the board's pose bridges them (a board
             # that was reset meanwhile goes through Config, and on_link_up wins)
-            self.odometry.on_lost(exchange=False)
+            self.odometry.on_lost()
+            return True
+        return False
+
+    def origin(self, reason: str, stamp: float | None = None) -> events.OdometryOrigin:
+        """The host estimate's whole state now, and what a replay needs beside it."""
+        return events.OdometryOrigin(time.time() if stamp is None else stamp, reason,
+                                     self.odometry.state(), self.mode.value, self._first_status,
+                                     self._seq)
+
+    def publish_origin(self, reason: str) -> None:
+        """Tell a recorder the host estimate's whole state (`events.OdometryOrigin`)."""
+        if self.bus.wants(events.OdometryOrigin):
+            self.bus.publish(self.origin(reason))
+
+    def publish_latest_odometry(self) -> None:
+        """Publish the latest odometry message again (a replay's seek: show where it was)."""
+        message = self.latest_odometry
+        if message is not None:
+            self.bus.publish(events.Odometry(message["stamp"], message))
+
+    def restore_origin(self, origin: events.OdometryOrigin) -> None:
+        """A replay reached a recorded origin: continue the estimate from it."""
+        self.odometry.restore(origin.state)
+        self._first_status, self._seq = origin.first_status, origin.seq
 
     def on_unsolicited(self, event: LinkEvent) -> None:
         """The fault pin stopped the motors for good, a UART error for one control tick only

@@ -25,11 +25,13 @@ from ..events import (
     LinkStatus,
     ModeChanged,
     Odometry,
+    OdometryOrigin,
     WireFrame,
 )
 
 WIRE, ODOMETRY, POSE, TF, COMMAND, LOG = "/wire", "/odometry", "/pose", "/tf", "/command", "/log"
 COUNTERS, CONFIG, TRUTH, EXCHANGE = "/link/counters", "/config", "/truth", "/exchange"
+ORIGIN = "/odometry/origin"
 LOG_NAME = "p3dx-web"
 
 _NUMBER = {"type": "number"}
@@ -49,8 +51,22 @@ JSON_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                        "the answer (a late one is drained and dropped), so a replay pairs them "
                        "as the link did.",
         "properties": {"request": {"type": "string"}, "answered": {"type": "boolean"},
-                       "result": {"type": ["string", "null"]}},
+                       "result": {"type": ["string", "null"]},
+                       "stamp": {"type": "number", "description": "the link's stamp (s), "
+                                 "exactly (log_time holds it to the nanosecond)"}},
         "required": ["request", "answered", "result"]}),
+    ORIGIN: ("p3dx.OdometryOrigin", {
+        "type": "object",
+        "description": "The host estimate's whole state, so a replay continues from it "
+                       "exactly: at the start of every file, after an odometry reset, after "
+                       "the link lost sight of the board (down, stalled, Config) and after "
+                       "a power cycle. state.after is the stamp of the last exchange it took "
+                       "in; mode the firmware mode; first_status whether the next status "
+                       "answer is the first since link-up; seq the last odometry message's.",
+        "properties": {"reason": {"type": "string"}, "mode": {"type": "string"},
+                       "first_status": {"type": "boolean"}, "seq": {"type": "integer"},
+                       "state": {"type": "object"}},
+        "required": ["reason", "mode", "first_status", "seq", "state"]}),
     ODOMETRY: ("p3dx.Odometry", {
         "type": "object",
         "description": "The API's odometry message exactly as /ws/odometry sends it.",
@@ -144,7 +160,19 @@ def _exchange(e: Exchange) -> Iterator[Record]:
     answer = e.answer
     yield EXCHANGE, e.stamp, json_bytes({
         "request": e.request.type.name, "answered": answer is not None,
-        "result": result_name(int(answer.result)) if answer is not None else None})
+        "result": result_name(int(answer.result)) if answer is not None else None,
+        "stamp": e.stamp})
+
+
+def origin_record(e: OdometryOrigin) -> Record:
+    """The host estimate's state on /odometry/origin."""
+    return ORIGIN, e.stamp, json_bytes({"reason": e.reason, "mode": e.mode,
+                                        "first_status": e.first_status, "seq": e.seq,
+                                        "state": e.state})
+
+
+def _origin(e: OdometryOrigin) -> Iterator[Record]:
+    yield origin_record(e)
 
 
 def _odometry(e: Odometry) -> Iterator[Record]:
@@ -189,7 +217,7 @@ def _link(e: LinkStatus) -> Iterator[Record]:
 
 CONVERTERS: dict[type, Callable[[Any], Iterator[Record]]] = {
     WireFrame: _wire, Exchange: _exchange, Odometry: _odometry, CommandSent: _command,
-    ConfigAccepted: _config,
+    ConfigAccepted: _config, OdometryOrigin: _origin,
     ModeChanged: _mode, EstopChanged: _estop, LinkNotice: _notice, LinkStatus: _link,
 }
 RECORDED_EVENTS: tuple[type, ...] = tuple(CONVERTERS)

@@ -10,7 +10,9 @@ command and the accepted configuration come out of today's decoder and reckoner.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import json
+import logging
 import struct
 import threading
 import time
@@ -21,6 +23,7 @@ from typing import IO, Any, Protocol
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from pydantic import ValidationError
 
 from protocol import (
     FRAME_SIZE,
@@ -33,8 +36,13 @@ from protocol import (
     decode,
 )
 
-from ..mode import ModeTracker
-from .channels import EXCHANGE, ODOMETRY, WIRE
+from ..events import EventBus, OdometryOrigin
+from ..mode import ModeTracker, RobotMode
+from ..robot import AcceptedConfig
+from ..schemas import LedConfig, PidConfig, RobotConfig
+from .channels import COMMAND, CONFIG, EXCHANGE, ODOMETRY, ORIGIN, WIRE
+
+log = logging.getLogger(__name__)
 
 
 class ReplayError(Exception):
@@ -49,6 +57,8 @@ class ReplayedExchange:
     request: Request
     answer: Response | None
     """None: no answer came before the next request went out (a timeout)."""
+    source: str | None = None
+    """A velocity command's recorded source (/command), when there is one."""
 
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -73,8 +83,23 @@ Wire = list[tuple[float, str, bytes]]
 (answered) or b"0" (no answer in time), in file order (the link thread's order)."""
 
 
-def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], Wire]:
-    """(recorded odometry, wire records) of a complete file; ReplayError otherwise."""
+@dataclass(frozen=True)
+class Recording:
+    """What a replay takes from a file."""
+
+    odometry: list[tuple[float, dict[str, Any]]]
+    """The recorded odometry messages: (stamp, message)."""
+    wire: Wire
+    config: AcceptedConfig
+    """The configuration in force when the file began (its first /config of each kind)."""
+    origins: list[tuple[float, OdometryOrigin]]
+    """The host estimate's recorded states, by the stamp of the last exchange each took in."""
+    sources: dict[int, str]
+    """Whose each velocity command was (/command), by its log time in ns."""
+
+
+def _read(path: Path) -> Recording:
+    """What a complete file holds for a replay; ReplayError otherwise."""
     try:
         with path.open("rb") as stream:
             _check_ends(stream)
@@ -84,25 +109,67 @@ def _read(path: Path) -> tuple[list[tuple[float, dict[str, Any]]], Wire]:
                 raise ReplayError(f"it has no summary; {RECOVER}")
             odometry: list[tuple[float, dict[str, Any]]] = []
             wire: Wire = []
+            config: dict[str, dict[str, Any]] = {}
+            origins: list[tuple[float, OdometryOrigin]] = []
+            sources: dict[int, str] = {}
             for _schema, channel, message in reader.iter_messages(
-                    topics=[WIRE, EXCHANGE, ODOMETRY], log_time_order=False):
+                    topics=[WIRE, EXCHANGE, ODOMETRY, CONFIG, ORIGIN, COMMAND],
+                    log_time_order=False):
                 stamp = message.log_time / 1e9
                 if channel.topic == WIRE:
                     frame = json.loads(message.data)
                     wire.append((stamp, frame["direction"], bytes.fromhex(frame["data"])))
                 elif channel.topic == EXCHANGE:
-                    answered = json.loads(message.data)["answered"]
-                    wire.append((stamp, "verdict", b"1" if answered else b"0"))
-                else:
+                    verdict = json.loads(message.data)
+                    wire.append((float(verdict.get("stamp", stamp)), "verdict",
+                                 b"1" if verdict["answered"] else b"0"))
+                elif channel.topic == ODOMETRY:
                     odometry.append((stamp, json.loads(message.data)))
+                elif channel.topic == COMMAND:
+                    source = json.loads(message.data)["source"]
+                    if source is not None:
+                        sources[message.log_time] = str(source)
+                elif channel.topic == CONFIG:
+                    change = json.loads(message.data)
+                    config.setdefault(change["kind"], change["values"])
+                else:
+                    origin = _origin(stamp, json.loads(message.data))
+                    after = origin.state["after"]
+                    origins.append((stamp if after is None else float(after), origin))
     except OSError as exc:
         raise ReplayError(exc.strerror or str(exc)) from exc
-    except (McapError, ValueError, KeyError, EOFError, AssertionError, struct.error) as exc:
+    except (McapError, ValueError, KeyError, TypeError, EOFError, AssertionError,
+            struct.error) as exc:
         raise ReplayError(f"not a readable MCAP recording ({exc.__class__.__name__}: {exc})"
                           ) from exc
     if not any(direction != "verdict" for _, direction, _ in wire):
         raise ReplayError("it holds no wire frames (/wire)")
-    return odometry, wire
+    origins.sort(key=lambda keyed: keyed[0])
+    return Recording(odometry, wire, _accepted(config), origins, sources)
+
+
+def _with_source(item: ReplayedExchange, sources: dict[int, str]) -> ReplayedExchange:
+    """item with the source the recording names for it (a velocity command's /command)."""
+    source = sources.get(int(item.stamp * 1e9))  # the writer's own log_time of that stamp
+    return dataclasses.replace(item, source=source) if source is not None else item
+
+
+def _origin(stamp: float, value: dict[str, Any]) -> OdometryOrigin:
+    return OdometryOrigin(stamp, str(value["reason"]), dict(value["state"]),
+                          str(value["mode"]), bool(value["first_status"]), int(value["seq"]))
+
+
+def _accepted(values: dict[str, dict[str, Any]]) -> AcceptedConfig:
+    """The recorded configuration by kind (power-up defaults where one is missing or odd)."""
+    config = AcceptedConfig()
+    for kind, model in (("robot", RobotConfig), ("pid", PidConfig), ("led", LedConfig)):
+        if kind in values:
+            try:
+                setattr(config, kind, model.model_validate(values[kind]).to_message())
+            except (ValidationError, ValueError, TypeError):
+                log.warning("replay: the recorded %s configuration is not valid; "
+                            "using the power-up one", kind)
+    return config
 
 
 def derive(wire: Wire) -> list[ReplayedExchange]:
@@ -156,39 +223,55 @@ def derive(wire: Wire) -> list[ReplayedExchange]:
 
 def check(path: Path) -> int:
     """The number of exchanges path replays; ReplayError if it cannot be replayed."""
-    _odometry, wire = _read(path)
-    count = sum(item.answer is not None for item in derive(wire))
+    count = sum(item.answer is not None for item in derive(_read(path).wire))
     if not count:
         raise ReplayError("no request in it drew an answer")
     return count
 
 
 class Observer(Protocol):
-    """What the player feeds: the controller's link-observer entry point."""
+    """What the player feeds: the controller's link-observer entry point and its restarts."""
 
-    def on_exchange(self, request: Request, answer: Response | None, stamp: float) -> None:
-        """One exchange, as if the link had just made it."""
+    bus: EventBus
+
+    def on_exchange(self, request: Request, answer: Response | None, stamp: float,
+                    source: str | None = None) -> None:
+        """One exchange, as if the link had just made it (source: whose command it was)."""
+
+    def start_over(self, config: AcceptedConfig, after_link_up: bool) -> None:
+        """The recording plays from its start: its first configuration, a fresh estimate."""
+
+    def restore_origin(self, origin: OdometryOrigin) -> None:
+        """Continue the host estimate from a recorded state."""
+
+    def publish_latest_odometry(self) -> None:
+        """Tell the outputs the latest odometry again."""
 
 
 class Player:
-    """Plays exchanges to an observer on its own thread: play, pause, seek, speed."""
+    """Plays exchanges to an observer on its own thread: play, pause, seek, speed.
+
+    The host estimate is re-derived: every recorded `OdometryOrigin` is restored just after
+    the last exchange it had taken in, and a seek replays (silently, the bus muted) every
+    exchange from the start up to the new playhead, so what the outputs show there is what
+    a play from the start shows."""
 
     def __init__(self, path: Path, observer: Observer, *, speed: float = 1.0,
                  tracker: ModeTracker | None = None,
-                 on_state: Callable[[], None] | None = None,
-                 on_restart: Callable[[bool], None] | None = None) -> None:
+                 on_state: Callable[[], None] | None = None) -> None:
         self.path = path
-        self._on_restart = on_restart
-        """Told, before the first exchange is played again, whether the recording's first
-        status followed a link-up (its interval then counts from the board's reset)."""
         self._tracker = tracker
         """The replaying link's mode inference, fed like the live link feeds it."""
         self._on_state = on_state
-        self.recorded, wire = _read(path)
-        self.items = derive(wire)
+        recording = _read(path)
+        self.recorded = recording.odometry
+        wire = recording.wire
+        self.items = [_with_source(item, recording.sources) for item in derive(wire)]
         if not any(item.answer is not None for item in self.items):
             raise ReplayError("no request in it drew an answer")
         self._observer = observer
+        self._config = recording.config
+        self._origins = recording.origins
         self._times = [item.stamp for item in self.items]
         self._recorded_times = [stamp for stamp, _ in self.recorded]
         self.start = min(wire[0][0], self._times[0])
@@ -196,6 +279,9 @@ class Player:
         self.speed = speed
         self.playing = True
         self._index = 0
+        self._seek: int | None = 0
+        """Where the thread must (silently) play up to before going on; None: nowhere."""
+        self._next_origin = 0
         self._anchor = (time.monotonic(), self.start)
         self._cond = threading.Condition()
         self._stopping = False
@@ -232,9 +318,7 @@ class Player:
             here = self.start + self._position()
             if position is not None:
                 here = self.start + min(max(position, 0.0), self.duration)
-                self._index = bisect.bisect_left(self._times, here)
-                if self._index > 0:  # show where the robot was at once
-                    self._emit(self.items[self._index - 1])
+                self._index = self._seek = bisect.bisect_left(self._times, here)
             if speed is not None:
                 self.speed = speed
             if playing is not None:
@@ -252,8 +336,23 @@ class Player:
                     "exchanges": len(self.items), "played": self._index,
                     "recorded": self.recorded[i - 1][1] if i > 0 else None}
 
+    def _restart(self) -> None:
+        """Back to the recording's start: its configuration, mode and a fresh estimate."""
+        first = self.recorded[0][1] if self.recorded else {}
+        self._observer.start_over(self._config, first.get("delta_ms", 0) is None)
+        self._next_origin = 0
+        tracker = self._tracker
+        if tracker is not None:
+            tracker.reset()
+            if self._origins:
+                tracker.mode = RobotMode(self._origins[0][1].mode)
+
     def _emit(self, item: ReplayedExchange) -> None:
-        self._observer.on_exchange(item.request, item.answer, item.stamp)
+        origins = self._origins
+        while self._next_origin < len(origins) and origins[self._next_origin][0] < item.stamp:
+            self._observer.restore_origin(origins[self._next_origin][1])
+            self._next_origin += 1
+        self._observer.on_exchange(item.request, item.answer, item.stamp, item.source)
         tracker = self._tracker
         if tracker is not None:
             before = tracker.mode
@@ -261,9 +360,32 @@ class Player:
             if tracker.mode is not before and self._on_state is not None:
                 self._on_state()
 
+    def _play_up_to(self, target: int) -> None:
+        """Replay items[:target] from the start with the bus muted, then tell the outputs
+        the odometry there once (the player's lock is not held meanwhile)."""
+        bus = self._observer.bus
+        bus.muted = True
+        try:
+            self._restart()
+            for item in self.items[:target]:
+                self._emit(item)
+        finally:
+            bus.muted = False
+        self._observer.publish_latest_odometry()
+        if self._on_state is not None:
+            self._on_state()
+
     def _run(self) -> None:
         with self._cond:
             while not self._stopping:
+                if self._seek is not None:
+                    target, self._seek = self._seek, None
+                    self._cond.release()
+                    try:
+                        self._play_up_to(target)
+                    finally:
+                        self._cond.acquire()
+                    continue
                 if not self.playing or self._index >= len(self.items):
                     if self._index >= len(self.items) and self.playing:
                         self._anchor, self.playing = (time.monotonic(),
@@ -277,8 +399,5 @@ class Player:
                 if delay > 0:
                     self._cond.wait(min(delay, 0.2))
                     continue
-                if self._index == 0 and self._on_restart is not None:
-                    first = self.recorded[0][1] if self.recorded else {}
-                    self._on_restart(first.get("delta_ms", 0) is None)
                 self._index += 1
                 self._emit(item)

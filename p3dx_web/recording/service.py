@@ -19,7 +19,7 @@ from .. import __version__
 from ..events import Event
 from ..schemas import LedConfig, PidConfig, RobotConfig
 from . import files
-from .channels import CONFIG, Record, json_bytes
+from .channels import CONFIG, Record, json_bytes, origin_record
 from .recorder import Recorder, Truth
 from .writer import Opener, RotatingWriter, metadata_of
 
@@ -110,8 +110,10 @@ class RecordingService:
         self._finishing.clear()
 
     def _preamble(self, stamp: float) -> list[Record]:
-        return [(CONFIG, stamp, json_bytes({"kind": kind, "values": values}))
-                for kind, values in config_values(self.controller).items()]
+        """What opens every file: the accepted configuration and the host estimate's state."""
+        return [*((CONFIG, stamp, json_bytes({"kind": kind, "values": values}))
+                  for kind, values in config_values(self.controller).items()),
+                origin_record(self.controller.origin("file_start", stamp))]
 
     def _stopped_from_thread(self, reason: str | None) -> None:
         if reason is not None:

@@ -26,6 +26,7 @@ async def reset(request: Request, controller: Controller,
                              "closes on this pose; cancel it first (DELETE /api/motion)")
     target = body or OdometryReset()
     pose = controller.odometry.reset(target.x, target.y, target.theta)
+    controller.publish_origin("reset")  # a replay starts a new odom frame here too
     frame: TruthFrame | None = getattr(request.app.state, "truth_frame", None)
     handle = getattr(request.app.state, "emulator", None)
     if frame is not None and handle is not None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import errno
 import io
 import json
-import struct
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,7 +14,6 @@ import pytest
 
 pytest.importorskip("mcap", reason="the record extra is not installed")
 
-from fastapi.testclient import TestClient
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 from starlette.websockets import WebSocketDisconnect
@@ -25,6 +23,7 @@ from emulator.transport import serve_pty
 from p3dx_web.events import Event, WireFrame
 from p3dx_web.recording.service import RecordingStopped
 from protocol import FRAME_SIZE, FrameReader, Response, decode
+from tests.recording.reading import as_on_the_wire, finished, read, recorded_json, replayed
 from tests.web.conftest import controller_of, running_client, server_settings, wait_for
 
 TOKEN = "recording-test-token-0123456789"
@@ -35,14 +34,7 @@ FOXGLOVE = {"/pose": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform",
 P3DX = {"/wire": "p3dx.WireFrame", "/exchange": "p3dx.Exchange", "/odometry": "p3dx.Odometry",
         "/command": "p3dx.Command",
         "/link/counters": "p3dx.LinkCounters", "/config": "p3dx.Config",
-        "/truth": "p3dx.GroundTruth"}
-
-
-def finished(client: TestClient) -> None:
-    """Wait until every stopped recorder has written its summary."""
-    service = client.app.state.recording  # type: ignore[attr-defined]
-    for recorder in service._finishing:
-        assert recorder.join(20)
+        "/truth": "p3dx.GroundTruth", "/odometry/origin": "p3dx.OdometryOrigin"}
 
 
 @pytest.fixture(scope="module")
@@ -80,15 +72,6 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any
                    "path": directory / item["name"], "poll_hz": settings.poll_hz}
     finally:
         board.close()
-
-
-def read(data: bytes) -> tuple[Any, dict[str, list[tuple[int, bytes]]], list[Any]]:
-    """(summary, messages by topic, metadata records) with mcap's seeking reader."""
-    reader = make_reader(io.BytesIO(data))
-    by_topic: dict[str, list[tuple[int, bytes]]] = {}
-    for _schema, channel, message in reader.iter_messages(log_time_order=False):
-        by_topic.setdefault(channel.topic, []).append((message.log_time, message.data))
-    return reader.get_summary(), by_topic, list(reader.iter_metadata())
 
 
 def test_listing_and_download(recorded: dict[str, Any]) -> None:
@@ -239,53 +222,25 @@ def test_disk_full_stops_the_recording_and_not_the_link(tmp_path: Path) -> None:
 
 
 def test_replay_reproduces_the_recorded_odometry(recorded: dict[str, Any]) -> None:
-    from p3dx_web.app import create_app
-    from p3dx_web.events import Odometry
-    from p3dx_web.settings import Settings
-
-    settings = Settings(replay=recorded["path"], replay_speed=20.0, viser=False)
-    with TestClient(create_app(settings), base_url="http://127.0.0.1:8000") as client:
-        controller = controller_of(client)
-        seen = Collect(Odometry)
-        controller.bus.add_listener(seen)
-        assert client.post("/api/replay", json={"playing": False}).status_code == 200
-        seen.events.clear()
-        status = client.post("/api/replay", json={"position": 0, "playing": True}).json()
-        total = status["exchanges"]
-        wait_for(lambda: client.get("/api/replay").json()["played"] == total, timeout=60,
-                 what="the replay to reach the end")
+    with replayed(recorded["path"]) as (client, seen):
         status = client.get("/api/replay").json()
         assert status["recorded"] is not None and status["position"] > 0
         assert client.get("/api/state").json()["mode"] == "run"  # inferred from the frames
         refused = [client.post("/api/mode", json={"mode": "run"}),
                    client.post("/api/velocity", json={"linear": 0.1, "angular": 0.0}),
                    client.put("/api/config/robot", json={}),
-                   client.post("/api/recording", json={"active": True})]
-        assert [r.status_code for r in refused] == [409] * 4
+                   client.post("/api/recording", json={"active": True}),
+                   client.post("/api/odometry/reset", json={})]
+        assert [r.status_code for r in refused] == [409] * 5
         assert all(r.json()["result"] == "replaying" for r in refused[:3])
         with pytest.raises(WebSocketDisconnect), client.websocket_connect("/ws/teleop"):
             pass
-    _summary, by_topic, _ = read(recorded["data"])
-    recorded_odometry = [json.loads(d) for _, d in by_topic["/odometry"]]
-    replayed = [e.message for e in seen.events if isinstance(e, Odometry)]
-    assert [_odometry_fields(m) for m in replayed] == [
-        _odometry_fields(m) for m in recorded_odometry]
-    # The host estimate ("pose") is re-derived by the current reckoner; it is not compared
-    # here: replayed from a file it drifts from the live one (an open problem, see README).
-    for again, original in zip(replayed, recorded_odometry, strict=True):
-        assert abs(again["stamp"] - original["stamp"]) < 1e-6  # the link's own stamp
-
-
-def _odometry_fields(message: dict[str, Any]) -> tuple[Any, ...]:
-    """What the frames carry; the command as the float32 the wire holds (live, the message
-    has the arbiter's float64 before encoding)."""
-    command = message["command"]
-    return (message["firmware"], message["ticks"], message["delta_ms"],
-            _f32(command["linear"]), _f32(command["angular"]))
-
-
-def _f32(value: float) -> float:
-    return float(struct.unpack("<f", struct.pack("<f", value))[0])
+    recorded_odometry = recorded_json(recorded["data"], "/odometry")
+    assert len(seen.messages) == len(recorded_odometry) > 20
+    # Every message, the host estimate included (pose, twist, covariances, gaps, seq, stamp,
+    # the command's source), is the recorded one to the last bit.
+    assert [as_on_the_wire(m) for m in seen.messages] == [
+        as_on_the_wire(m) for m in recorded_odometry]
 
 
 def test_batch_columns_match_the_decoder(recorded: dict[str, Any]) -> None:
