@@ -6,7 +6,9 @@ board is next seen in Config with it pending, and again while a push lost an ans
 Emergency_Begin when the board left Run by itself. An e-stop release that takes such a board
 back to Config is stopped again at once: if the user button's long press was what left Run,
 its motors restart at the last setpoint in Config, with no watchdog and nothing but Emergency
-to stop them (firmware.md, item 13).
+to stop them (firmware.md, item 13). So is such a board that the Config probe the link polls
+with in Emergency finds in Config (a second long press). Neither can be told from a reset on
+the wire: the operator says the board was reset when releasing (`forget_left_run`).
 """
 
 from __future__ import annotations
@@ -36,7 +38,15 @@ LEFT_RUN = ("the board left Run by itself (its watchdog, a reset, or the user bu
 MAY_DRIVE_IN_CONFIG = (
     "the release took the board back to Config, where its motors may be driving at the last "
     "setpoint (the button's long press) with no way to stop them but Emergency: Emergency_Begin "
-    "sent again. Reset the board (power-cycle it), then release the e-stop.")
+    "sent again. Reset the board (power-cycle it), then release the e-stop saying so "
+    "(`board_reset: true`).")
+LEFT_EMERGENCY_INTO_CONFIG = (
+    "the board left Emergency by itself into Config (the user button's long press, or a "
+    "reset), where its motors may be driving at the last setpoint with no watchdog: "
+    "Emergency_Begin sent again. Reset the board (power-cycle it), then release the e-stop "
+    "saying so (`board_reset: true`).")
+MAY_DRIVE_REASONS = frozenset({MAY_DRIVE_IN_CONFIG, LEFT_EMERGENCY_INTO_CONFIG})
+"""Latch reasons that hold until the board is known to be reset."""
 
 
 def send_retrying(request: Request, transact: Transact) -> Response | None:
@@ -68,9 +78,13 @@ class Followups:
         released = request.type is MessageType.Emergency_End and answer is not None
         if released and answer.result == Result.Error_Command_NotAvailable:  # type: ignore[union-attr]
             self.left_run_by_itself = False  # it had left Emergency by itself: a reset
+        before = self.tracker.mode
         self.run(self.tracker.observe(request.type, answer), transact)
-        if released and self.left_run_by_itself and self.tracker.mode is RobotMode.CONFIG:
+        in_config = self.tracker.mode is RobotMode.CONFIG
+        if released and self.left_run_by_itself and in_config:
             self._latch(MAY_DRIVE_IN_CONFIG, True, transact)
+        elif self.left_run_by_itself and before is RobotMode.EMERGENCY and in_config:
+            self._latch(LEFT_EMERGENCY_INTO_CONFIG, True, transact)  # the probe found it
         if self.tracker.mode is RobotMode.RUN:
             self.left_run_by_itself = False
         if self.profile_pending and self.tracker.mode is RobotMode.CONFIG:
@@ -92,6 +106,10 @@ class Followups:
                 RunSetVelocity(0.0, 0.0) if followup is Followup.ZERO_VELOCITY else self.probe_led
             )
             followup = self.tracker.observe(probe.type, transact(probe))
+
+    def forget_left_run(self) -> None:
+        """The operator reset the board: it is no longer one that left Run by itself."""
+        self.left_run_by_itself = False
 
     def _latch(self, reason: str, needs_reset: bool, transact: Transact) -> None:
         log.error("%s", reason)

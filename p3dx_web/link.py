@@ -97,6 +97,8 @@ class RobotLink:
         self._wire: FramedPort | None = None
         self._queue = LinkQueue(1.0 / poll_hz)
         self._zero_after_event = False
+        self._emergency_polls = 0
+        """Polls made in Emergency: every other one is the Config probe (`_poll_job`)."""
         self._repeats = RepeatLimiter(log)
         self.velocity_provider: VelocityProvider | None = None
         self.velocity_unconfirmed: Callable[[], None] | None = None
@@ -264,6 +266,13 @@ class RobotLink:
         mode = self.tracker.mode
         if mode is RobotMode.UNKNOWN:
             return Job(RunSetVelocity(0.0, 0.0))
+        if mode is RobotMode.EMERGENCY:
+            # The user button's long press leaves Emergency without a word on the wire: into
+            # Run (a status Ok says so) or into Config, possibly driving (only a Config_*
+            # Ok says so). Both answer NotAvailable while the board stays in Emergency.
+            self._emergency_polls += 1
+            if self._emergency_polls % 2:
+                return Job(self.followups.probe_led)
         if mode is RobotMode.RUN and self.velocity_provider is not None:
             twist = self.velocity_provider(now)
             if twist is not None:

@@ -39,7 +39,7 @@ from . import events
 from .command import FOXGLOVE, MOTION, REST, ROS2, TELEOP, CommandArbiter, SourceSpec, Twist
 from .events import EventBus
 from .firmware_guard import BoardHealth
-from .followups import MAY_DRIVE_IN_CONFIG
+from .followups import MAY_DRIVE_REASONS
 from .link import LinkClosed, LinkEvent, RobotLink
 from .mode import STATUS_TYPES, RobotMode
 from .odometry import HostOdometry
@@ -181,11 +181,14 @@ class RobotController:
 
     # ---- emergency ----
 
-    async def emergency(self, active: bool, source: str) -> Response | None:
+    async def emergency(self, active: bool, source: str, *,
+                        board_reset: bool = False) -> Response | None:
         """Latch the e-stop (Emergency_Begin ahead of all) or release it (Emergency_End).
 
         Latching answers None when the link is down: the latch holds on the server and
-        Emergency_Begin goes out first when the link returns."""
+        Emergency_Begin goes out first when the link returns. board_reset: the operator
+        says the board was reset since it left Run by itself (only then is it released
+        into Config)."""
         if active:
             with self._lock:
                 self.arbiter.latch()
@@ -209,6 +212,8 @@ class RobotController:
                 return None
         if not self.link.connected:
             raise LinkClosed("the serial link is down; the e-stop stays latched")
+        if board_reset:
+            await asyncio.wrap_future(self.link.run_on_link(self._board_was_reset))
         latches = self._latches
         answer = await self.request(EmergencyEnd(), urgent=True)
         with self._lock:
@@ -221,6 +226,13 @@ class RobotController:
         self.bus.publish(events.EstopChanged(time.time(), False, source))
         self.state_changed()
         return answer
+
+    def _board_was_reset(self) -> None:
+        """(link thread) The operator reset the board: forget that it left Run by itself."""
+        self.link.followups.forget_left_run()
+        if self.health.needs_reset in MAY_DRIVE_REASONS:
+            self.health.needs_reset = None
+        log.warning("the operator says the board was reset")
 
     def _on_link_latched(self, reason: str, needs_reset: bool) -> None:
         """The link latched the e-stop by itself (the board left Run): latch here too."""
@@ -331,7 +343,7 @@ class RobotController:
         connected, mode = self.link.connected, self.mode
         may_drive = self.link.followups.left_run_by_itself
         self.health.seen_in(mode, may_drive)
-        if not may_drive and self.health.needs_reset == MAY_DRIVE_IN_CONFIG:
+        if not may_drive and self.health.needs_reset in MAY_DRIVE_REASONS:
             self.health.needs_reset = None
         if connected != self._seen_connected:
             self._seen_connected = connected

@@ -181,7 +181,15 @@ async function engageEmergency() {
 }
 
 async function releaseEmergency() {
-  const result = await callApi("POST", "/api/emergency", { active: false, ...clientField() });
+  const release = { active: false, ...clientField() };
+  let result = await callApi("POST", "/api/emergency", release);
+  // The board left Run by itself and may drive in Config: only the operator can say it was
+  // reset since (the wire cannot tell a reset from the button's long press).
+  if (result.status === 409 && result.body?.board_reset_needed &&
+      window.confirm(`${result.body.detail}\n\nHas the board been reset (power-cycled) since? ` +
+                     "OK releases the e-stop.")) {
+    result = await callApi("POST", "/api/emergency", { ...release, board_reset: true });
+  }
   if (!result.ok) refused(`Release: ${describeResult(result)}`);
   pollState();
 }

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from .. import events
 from ..recording.channels import (
+    ORIGIN,
     RECORDED_EVENTS,
     WIRE,
     ChannelSpec,
@@ -72,19 +73,22 @@ class FoxgloveHub:
     """Bus listener: turns events into channel messages for every subscribed session."""
 
     accepts: tuple[type[events.Event], ...] = (
-        *(kind for kind in RECORDED_EVENTS if kind is not events.WireFrame),
+        *(kind for kind in RECORDED_EVENTS
+          if kind not in (events.WireFrame, events.OdometryOrigin)),  # origins: for replays
         events.StateChanged,
     )
 
     def __init__(self, controller: RobotController, *, emulator: Any | None = None) -> None:
         self.controller = controller
         self._emulator = emulator
-        specs = [*channel_specs(), robot_spec()]
+        specs = [*(spec for spec in channel_specs() if spec.topic != ORIGIN), robot_spec()]
         self.channels = [LiveChannel(i + 1, spec) for i, spec in enumerate(specs)]
         self.by_topic = {channel.spec.topic: channel for channel in self.channels}
         self.sessions: set[FoxgloveSession] = set()
         self.statuses: dict[str, tuple[int, str]] = {}
         self._tap: _WireTap | None = None
+        self._subscribed: frozenset[str] = frozenset()
+        """Topics some session subscribes to: only their messages are built."""
         self._task: asyncio.Task[None] | None = None
 
     def start(self) -> None:
@@ -104,9 +108,11 @@ class FoxgloveHub:
         self.subscriptions_changed()
 
     def subscriptions_changed(self) -> None:
-        """Take raw wire frames from the bus only while somebody subscribes to them."""
-        wire = self.by_topic[WIRE].id
-        wanted = any(wire in session.subscriptions for session in self.sessions)
+        """Build only subscribed topics' messages; take raw wire frames from the bus only
+        while somebody subscribes to them."""
+        ids = {channel for session in self.sessions for channel in session.subscriptions}
+        self._subscribed = frozenset(c.spec.topic for c in self.channels if c.id in ids)
+        wanted = WIRE in self._subscribed
         bus = self.controller.bus
         if wanted and self._tap is None:
             self._tap = _WireTap(self)
@@ -126,9 +132,10 @@ class FoxgloveHub:
 
     def deliver(self, event: events.Event) -> None:
         """Send the messages event becomes to every session subscribed to their channels."""
-        if not any(session.subscriptions for session in self.sessions):
+        subscribed = self._subscribed
+        if not subscribed:
             return
-        for topic, stamp, payload in records_of(event):
+        for topic, stamp, payload in records_of(event, subscribed.__contains__):
             self.publish(topic, stamp, payload)
 
     def publish(self, topic: str, stamp: float, payload: bytes) -> None:

@@ -132,18 +132,32 @@ def _stamp(stamp: float) -> fox.Timestamp:
     return fox.Timestamp.from_epoch_secs(stamp)
 
 
-def pose_records(stamp: float, pose: dict[str, Any]) -> Iterator[Record]:
+Wanted = Callable[[str], bool]
+"""Whether a topic's messages are wanted (a converter skips building the others)."""
+
+
+def _everything(_topic: str) -> bool:
+    return True
+
+
+def pose_records(stamp: float, pose: dict[str, Any],
+                 wanted: Wanted = _everything) -> Iterator[Record]:
     """odom→base_link as foxglove.PoseInFrame and foxglove.FrameTransform."""
+    want_pose, want_tf = wanted(POSE), wanted(TF)
+    if not (want_pose or want_tf):
+        return
     q = pose.get("orientation") or {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
     position = fox.Vector3(x=float(pose["x"]), y=float(pose["y"]), z=0.0)
     rotation = fox.Quaternion(x=q["x"], y=q["y"], z=q["z"], w=q["w"])
     ts = _stamp(stamp)
-    yield POSE, stamp, fox.PoseInFrame(
-        timestamp=ts, frame_id="odom",
-        pose=fox.Pose(position=position, orientation=rotation)).encode()
-    yield TF, stamp, fox.FrameTransform(
-        timestamp=ts, parent_frame_id="odom", child_frame_id="base_link",
-        translation=position, rotation=rotation).encode()
+    if want_pose:
+        yield POSE, stamp, fox.PoseInFrame(
+            timestamp=ts, frame_id="odom",
+            pose=fox.Pose(position=position, orientation=rotation)).encode()
+    if want_tf:
+        yield TF, stamp, fox.FrameTransform(
+            timestamp=ts, parent_frame_id="odom", child_frame_id="base_link",
+            translation=position, rotation=rotation).encode()
 
 
 def log_record(stamp: float, level: Any, text: str) -> Record:
@@ -175,11 +189,12 @@ def _origin(e: OdometryOrigin) -> Iterator[Record]:
     yield origin_record(e)
 
 
-def _odometry(e: Odometry) -> Iterator[Record]:
-    yield ODOMETRY, e.stamp, e.encoded.encode()
+def _odometry(e: Odometry, wanted: Wanted = _everything) -> Iterator[Record]:
+    if wanted(ODOMETRY):
+        yield ODOMETRY, e.stamp, e.encoded.encode()
     pose = e.message.get("pose")
     if isinstance(pose, dict) and "x" in pose:
-        yield from pose_records(e.stamp, pose)
+        yield from pose_records(e.stamp, pose, wanted)
 
 
 def _command(e: CommandSent) -> Iterator[Record]:
@@ -223,10 +238,16 @@ CONVERTERS: dict[type, Callable[[Any], Iterator[Record]]] = {
 RECORDED_EVENTS: tuple[type, ...] = tuple(CONVERTERS)
 
 
-def records_of(event: object) -> Iterator[Record]:
-    """The messages one bus event becomes (none for an event kind not recorded)."""
+def records_of(event: object, wanted: Wanted | None = None) -> Iterator[Record]:
+    """The messages one bus event becomes (none for an event kind not recorded); with
+    wanted, only those of the topics it wants, and only those are built."""
+    if type(event) is Odometry:  # the costly one: JSON, and two protobuf encodings
+        return _odometry(event, wanted or _everything)
     convert = CONVERTERS.get(type(event))
-    return convert(event) if convert is not None else iter(())
+    if convert is None:
+        return iter(())
+    records = convert(event)
+    return records if wanted is None else (r for r in records if wanted(r[0]))
 
 
 def counters_record(stamp: float, counters: dict[str, Any]) -> Record:

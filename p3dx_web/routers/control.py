@@ -13,6 +13,7 @@ from protocol import Result
 from .. import actions
 from ..command import REST
 from ..deps import AppSettings, Controller, ok_or_raise, result_body
+from ..followups import MAY_DRIVE_REASONS
 from ..schemas import (
     Command,
     EmergencyRequest,
@@ -55,11 +56,12 @@ async def emergency(body: EmergencyRequest, controller: Controller) -> Any:
     the result null, and Emergency_Begin goes out first when the link returns. Releasing needs
     the link. A release the firmware answers NotAvailable to (it was not in Emergency) still
     releases the latch; one that takes a board that left Run by itself back to Config is
-    stopped again (409, `detail` says why). `emergency.source`: `page:<client>` (a dashboard),
+    stopped again (409, `detail` says why, `board_reset_needed` true) unless `board_reset`
+    says the board was reset since. `emergency.source`: `page:<client>` (a dashboard),
     `api` (a REST client), `firmware` (the board's watchdog or button), or null.
     """
     source = f"page:{body.client}" if body.client else "api"
-    answer = await controller.emergency(body.active, source)
+    answer = await controller.emergency(body.active, source, board_reset=body.board_reset)
     if answer is None:
         return {"result": None, "code": None, "sent": False, "emergency":
                 controller.emergency_state(), "detail": (
@@ -70,6 +72,7 @@ async def emergency(body: EmergencyRequest, controller: Controller) -> Any:
     if not body.active and controller.arbiter.latched and controller.latch_source == "firmware":
         # The server stopped it again itself: the release took it somewhere unsafe.
         out["detail"] = controller.health.needs_reset
+        out["board_reset_needed"] = controller.health.needs_reset in MAY_DRIVE_REASONS
         return JSONResponse(out, status_code=409)
     return out
 

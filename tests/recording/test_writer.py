@@ -174,3 +174,19 @@ def test_rotation_by_duration_starts_each_file_with_the_preamble(tmp_path: Path)
             assert span < 10e9
             first = next(reader.iter_messages(log_time_order=True))
             assert first[1].topic == "/config"
+
+
+@pytest.mark.parametrize("topics", [set(), {"/odometry"}, {"/pose"}, {"/tf", "/log"},
+                                    {"/odometry", "/pose", "/tf"}])
+def test_only_the_wanted_topics_are_built(topics: set[str]) -> None:
+    from p3dx_web.recording.channels import records_of
+
+    event = Odometry(time.time(), {"stamp": 1.0, "pose": POSE})
+    everything = {topic: data for topic, _, data in records_of(event)}
+    assert set(everything) == {"/odometry", "/pose", "/tf"}
+    some = list(records_of(event, topics.__contains__))
+    assert {topic: data for topic, _, data in some} == {
+        topic: data for topic, data in everything.items() if topic in topics}
+    mode = ModeChanged(time.time(), "run", "config")
+    assert [r[0] for r in records_of(mode, topics.__contains__)] == (
+        ["/log"] if "/log" in topics else [])

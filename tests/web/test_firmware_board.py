@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 from emulator import Emulator, EmulatorConfig, Mode
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.app import create_app
-from p3dx_web.followups import MAY_DRIVE_IN_CONFIG
+from p3dx_web.followups import LEFT_EMERGENCY_INTO_CONFIG, MAY_DRIVE_IN_CONFIG
 from p3dx_web.settings import Settings
 from protocol import ConfigLed, MessageType, ModeChangeRun, Result, encode
 
@@ -109,6 +109,51 @@ def test_long_press_in_run_is_stopped_with_emergency_begin_and_latched(
     assert board.emulator.mode is Mode.EMERGENCY
     types = received_types(board)
     assert types.count(MessageType.Emergency_Begin) == 2
+
+
+def test_a_second_long_press_in_emergency_is_caught_and_only_a_said_reset_releases(
+    board: EmulatorHandle
+) -> None:
+    """Safety: after a self-latch, a second long press takes the board from Emergency into
+    Config with its motors restarted at the old setpoint and no watchdog (firmware.md 13);
+    GetStatus answers 22 either way, so only the Config probe the link polls with in
+    Emergency finds it. A reset looks the same on the wire: only the operator can say so."""
+    with running_client(server_settings(board)) as client:
+        to_run(client)
+        drive(client)
+        wait_for(lambda: board.emulator.setpoints[0] > 0.0, what="motion")
+        with board.lock:
+            board.emulator.press_user_button(long=True)
+        wait_for(lambda: board.emulator.mode is Mode.EMERGENCY, timeout=10.0,
+                 what="the first Emergency_Begin")
+        wait_for(lambda: client.get("/api/state").json()["mode"] == "emergency",
+                 what="the server to know it")
+        with board.lock:
+            board.emulator.press_user_button(long=True)  # out of Emergency, into Config
+        wait_for(lambda: received_types(board).count(MessageType.Emergency_Begin) >= 2,
+                 timeout=10.0, what="the probe to find Config and stop it again")
+        wait_for(lambda: board.emulator.mode is Mode.EMERGENCY, what="Emergency again")
+        caught = client.get("/api/state").json()
+        with board.lock:
+            board.emulator.power_cycle()  # the operator resets it: Config, motors off
+        wait_for(lambda: received_types(board).count(MessageType.Emergency_Begin) >= 3,
+                 timeout=5.0, what="the reset board found in Config and stopped too")
+        unsaid = client.post("/api/emergency", json={"active": False})
+        said = client.post("/api/emergency", json={"active": False, "board_reset": True})
+        wrong = client.post("/api/emergency", json={"active": True, "board_reset": True})
+        after = client.get("/api/state").json()
+        with board.lock:
+            mode, speeds = board.emulator.mode, board.emulator.wheel_speeds
+            setpoints = board.emulator.setpoints
+    assert caught["needs_reset"] == LEFT_EMERGENCY_INTO_CONFIG
+    assert caught["emergency"]["latched"] is True
+    assert unsaid.status_code == 409 and unsaid.json()["board_reset_needed"] is True
+    assert said.status_code == 200, said.text
+    assert wrong.status_code == 422
+    assert after["mode"] == "config" and after["needs_reset"] is None
+    assert after["emergency"]["latched"] is False
+    assert mode is Mode.CONFIG and setpoints == (0.0, 0.0)  # reset: not driving
+    assert max(abs(v) for v in speeds) < 1e-6
 
 
 def test_uart_error_is_not_a_stop_the_zero_goes_out(board: EmulatorHandle) -> None:
