@@ -69,10 +69,10 @@ class Rig:
         controller = app.state.controller
         emergency = controller.emergency
 
-        async def stamped_emergency(active: bool, source: str) -> Any:
+        async def stamped_emergency(active: bool, source: str, **options: Any) -> Any:
             if active:
                 self.emergency_received.append(time.perf_counter())
-            return await emergency(active, source)
+            return await emergency(active, source, **options)
 
         controller.emergency = stamped_emergency
 

@@ -52,10 +52,10 @@ def install(path: Path) -> threading.Event:
 
     emergency = robot.RobotController.emergency
 
-    async def tapped_emergency(self: Any, active: bool, source: str) -> Any:
+    async def tapped_emergency(self: Any, active: bool, source: str, **options: Any) -> Any:
         if active:
             records.append(f"estop {time.time():.6f}")
-        return await emergency(self, active, source)
+        return await emergency(self, active, source, **options)
 
     wire.FramedPort.__init__ = tapped_init  # type: ignore[method-assign]
     ws.TeleopHub.handle = tapped_handle  # type: ignore[method-assign]
