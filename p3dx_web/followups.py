@@ -45,7 +45,13 @@ LEFT_EMERGENCY_INTO_CONFIG = (
     "reset), where its motors may be driving at the last setpoint with no watchdog: "
     "Emergency_Begin sent again. Reset the board (power-cycle it), then release the e-stop "
     "saying so (`board_reset: true`).")
-MAY_DRIVE_REASONS = frozenset({MAY_DRIVE_IN_CONFIG, LEFT_EMERGENCY_INTO_CONFIG})
+FOUND_IN_CONFIG = (
+    "the link lost sight of the board while it was not in Config, and found it in Config "
+    "again (a reset, or the user button's long press, which leaves the motors driving with "
+    "no watchdog): Emergency_Begin sent. Reset the board (power-cycle it), then release the "
+    "e-stop saying so (`board_reset: true`).")
+MAY_DRIVE_REASONS = frozenset({MAY_DRIVE_IN_CONFIG, LEFT_EMERGENCY_INTO_CONFIG,
+                               FOUND_IN_CONFIG})
 """Latch reasons that hold until the board is known to be reset."""
 
 
@@ -69,25 +75,29 @@ class Followups:
         self.probe_led = DEFAULT_LED
         """The Config probe: the last accepted Config_LED (the link keeps it up to date)."""
         self.left_run_by_itself = False
-        """Latched because the board left Run by itself, and not known to be reset since."""
+        """The board left Run by itself (or the link lost sight of it outside Config), and is
+        not known to be reset since: found in Config it may be driving there."""
         self._on_latch = on_latch
         self._repeats = RepeatLimiter(log)
 
     def after(self, request: Request, answer: Response | None, transact: Transact) -> None:
         """Learn from one exchange, then send whatever it calls for."""
         released = request.type is MessageType.Emergency_End and answer is not None
-        if released and answer.result == Result.Error_Command_NotAvailable:  # type: ignore[union-attr]
-            self.left_run_by_itself = False  # it had left Emergency by itself: a reset
         before = self.tracker.mode
         self.run(self.tracker.observe(request.type, answer), transact)
         in_config = self.tracker.mode is RobotMode.CONFIG
-        if released and self.left_run_by_itself and in_config:
-            self._latch(MAY_DRIVE_IN_CONFIG, True, transact)
-        elif self.left_run_by_itself and before is RobotMode.EMERGENCY and in_config:
-            self._latch(LEFT_EMERGENCY_INTO_CONFIG, True, transact)  # the probe found it
+        if self.left_run_by_itself and in_config and (released or before is not RobotMode.CONFIG):
+            # Found in Config while it may be driving there: stop it before anything else
+            # (the profile waits). An Emergency_End answered NotAvailable proves nothing: a
+            # long press out of Emergency into Config answers it just like a reset.
+            reason = (MAY_DRIVE_IN_CONFIG if released else
+                      LEFT_EMERGENCY_INTO_CONFIG if before is RobotMode.EMERGENCY else
+                      FOUND_IN_CONFIG)
+            self._latch(reason, True, transact)
         if self.tracker.mode is RobotMode.RUN:
             self.left_run_by_itself = False
-        if self.profile_pending and self.tracker.mode is RobotMode.CONFIG:
+        if self.profile_pending and self.tracker.mode is RobotMode.CONFIG \
+                and not self.left_run_by_itself:
             self._push_profile(transact)  # a push that lost an answer is tried again
 
     def run(self, followup: Followup, transact: Transact) -> None:
@@ -96,7 +106,8 @@ class Followups:
             if followup is Followup.NONE:
                 return
             if followup is Followup.APPLY_PROFILE:
-                self._push_profile(transact)
+                if not self.left_run_by_itself:  # else it may drive: Emergency_Begin first
+                    self._push_profile(transact)
                 return
             if followup is Followup.EMERGENCY_STOP:
                 self.left_run_by_itself = True

@@ -97,6 +97,9 @@ class RobotLink:
         self._wire: FramedPort | None = None
         self._queue = LinkQueue(1.0 / poll_hz)
         self._zero_after_event = False
+        self._mode_lost: RobotMode | None = None
+        """The mode the board was last known in when the link went down (until re-learnt)."""
+        self._learned_once = False
         self._emergency_polls = 0
         """Polls made in Emergency: every other one is the Config probe (`_poll_job`)."""
         self._repeats = RepeatLimiter(log)
@@ -144,16 +147,22 @@ class RobotLink:
         self._queue.put(job, urgent=urgent, why_not=f"serial link {self.url} is down")
         return job.futures[0]
 
-    def run_on_link(self, action: Callable[[], Any]) -> Future[Any]:
-        """Run action on the link thread between requests, then re-learn the mode afresh
-        (the demo's power cycle: nothing may go out while the board is being reset)."""
-        job = Job(RunGetStatus(), [Future()], action=action)
+    def run_on_link(self, action: Callable[[], Any], *, relearn: bool = True) -> Future[Any]:
+        """Run action on the link thread between requests, then (relearn) learn the mode
+        afresh (the demo's power cycle: nothing may go out while the board is being reset)."""
+        job = Job(RunGetStatus(), [Future()], action=action, relearn=relearn)
         self._queue.put(job, urgent=True, why_not=f"serial link {self.url} is down")
         return job.futures[0]
 
-    def set_velocity(self, twist: Twist) -> Future[Response]:
-        """Put twist in the velocity slot (replacing an unsent one); it goes out next free slot."""
-        return self._queue.put_velocity(twist, f"serial link {self.url} is down")
+    def set_velocity(self, twist: Twist, epoch: int | None = None) -> Future[Response]:
+        """Put twist in the velocity slot (replacing an unsent one); it goes out next free slot
+        (refused if the link went down since epoch)."""
+        return self._queue.put_velocity(twist, f"serial link {self.url} is down", epoch)
+
+    @property
+    def epoch(self) -> int:
+        """Changes whenever the link goes down: a command decided before must not go out."""
+        return self._queue.epoch
 
     # ---- the link thread ----
 
@@ -212,8 +221,18 @@ class RobotLink:
         log.info("link up on %s%s", self.url, again)
         self._learn_mode()
 
-    def _learn_mode(self) -> None:
-        """Forget the mode, then learn it again: e-stop if latched, zero first, probe, profile."""
+    def _learn_mode(self, *, after_action: bool = False) -> None:
+        """Forget the mode, then learn it again: e-stop if latched, zero first, probe, profile.
+
+        After the link lost sight of a board that was not in Config (down, stalled), one
+        found in Config may be driving there (the button's long press meanwhile): it is
+        treated like one that left Run by itself. Not at start-up, nor after an action
+        (a power cycle) that says what the board is."""
+        lost_in = self._mode_lost if self._mode_lost is not None else self.tracker.mode
+        self._mode_lost = None
+        if self._learned_once and not after_action and lost_in is not RobotMode.CONFIG:
+            self.followups.left_run_by_itself = True
+        self._learned_once = True
         if self._wire is not None:
             self._wire.recovered = False
         self.tracker.reset()
@@ -232,7 +251,8 @@ class RobotLink:
         except Exception as exc:  # the action's failure is the caller's to report
             job.futures[0].set_exception(exc)
             return
-        self._learn_mode()
+        if job.relearn:
+            self._learn_mode(after_action=True)
         job.futures[0].set_result(result)
 
     def _link_down(self, exc: BaseException) -> None:
@@ -243,6 +263,8 @@ class RobotLink:
         was_connected = self.connected
         self.connected = self.ready = False
         self._queue.close(LinkClosed(f"serial link {self.url} went down: {exc}"))
+        if was_connected and self._mode_lost is None:
+            self._mode_lost = self.tracker.mode
         self.tracker.reset()
         if was_connected:
             log.warning("link down on %s: %s (reconnecting)", self.url, os_reason(exc))

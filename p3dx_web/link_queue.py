@@ -31,6 +31,8 @@ class Job:
     retries: int = 0
     action: Callable[[], Any] | None = None
     """Run on the link thread instead of sending request; its result goes to the futures."""
+    relearn: bool = True
+    """After the action, the mode is learnt afresh (the board may have been reset)."""
 
 
 def fail(job: Job, exc: LinkError) -> None:
@@ -53,6 +55,8 @@ class LinkQueue:
         self.paused = False
         self.stopping = False
         self.accepting = False
+        self.epoch = 0
+        """How many times the queue was closed (the link went down)."""
         """False while the link is down or stopping: new requests fail at once."""
 
     def put(self, job: Job, *, urgent: bool, why_not: str) -> None:
@@ -64,11 +68,13 @@ class LinkQueue:
             (self._urgent if urgent else self._requests).append(job)
             self.cond.notify_all()
 
-    def put_velocity(self, twist: Twist, why_not: str) -> Future[Response]:
-        """Put twist in the velocity slot (replacing an unsent one, whose futures it takes)."""
+    def put_velocity(self, twist: Twist, why_not: str,
+                     epoch: int | None = None) -> Future[Response]:
+        """Put twist in the velocity slot (replacing an unsent one, whose futures it takes);
+        refused if the link went down since `epoch` (a command decided before a reconnect)."""
         future: Future[Response] = Future()
         with self.cond:
-            if not self.accepting or self.stopping:
+            if not self.accepting or self.stopping or epoch not in (None, self.epoch):
                 future.set_exception(LinkClosed(why_not))
                 return future
             old = self._velocity.futures if self._velocity else []
@@ -105,6 +111,7 @@ class LinkQueue:
         """Stop accepting and fail everything queued with exc."""
         with self.cond:
             self.accepting = False
+            self.epoch += 1
             jobs = [*self._urgent, *self._requests, *([self._velocity] if self._velocity else [])]
             self._urgent.clear()
             self._requests.clear()

@@ -53,6 +53,11 @@ class CommandRefused(Exception):
     """The server refuses a velocity command before the wire (not in Run, e-stop latched)."""
 
 
+class ResetNeeded(CommandRefused):
+    """A release refused before the wire: the board may drive in Config until it is reset,
+    and only the operator can say it was (`board_reset`)."""
+
+
 @dataclass
 class AcceptedConfig:
     """What the firmware last accepted (it cannot be read back); power-up defaults at first."""
@@ -134,11 +139,13 @@ class RobotController:
     # ---- velocity commands ----
 
     def command(self, source: str, linear: float, angular: float) -> asyncio.Future[Response]:
-        """Record a command from source and push the arbiter's output to the wire now."""
+        """Record a command from source and push the arbiter's output to the wire now (not
+        if the link went down meanwhile: decided before a reconnect, it must not go out)."""
+        epoch = self.link.epoch
         now = self.hold(source, linear, angular)
         with self._lock:
             twist = self.arbiter.step(now)
-        return self._push(twist)
+        return self._push(twist, epoch)
 
     def hold(self, source: str, linear: float, angular: float) -> float:
         """Record a command from source for the next poll to send (no extra frame); its time."""
@@ -164,12 +171,12 @@ class RobotController:
             twist = self.arbiter.step(time.monotonic())
         self._push(twist).add_done_callback(_consume)
 
-    def _push(self, twist: Twist | None) -> asyncio.Future[Response]:
+    def _push(self, twist: Twist | None, epoch: int | None = None) -> asyncio.Future[Response]:
         if twist is None:
             done: asyncio.Future[Response] = self._loop.create_future()
             done.set_result(Response(result=Result.Ok))
             return done
-        return asyncio.wrap_future(self.link.set_velocity(twist))
+        return asyncio.wrap_future(self.link.set_velocity(twist, epoch))
 
     def _zero_again(self) -> None:
         with self._lock:
@@ -213,7 +220,11 @@ class RobotController:
         if not self.link.connected:
             raise LinkClosed("the serial link is down; the e-stop stays latched")
         if board_reset:
-            await asyncio.wrap_future(self.link.run_on_link(self._board_was_reset))
+            await asyncio.wrap_future(self.link.run_on_link(self._board_was_reset,
+                                                            relearn=False))
+        elif self.health.needs_reset in MAY_DRIVE_REASONS:
+            # Emergency_End would restart its motors in Config, at the old setpoint.
+            raise ResetNeeded(self.health.needs_reset or "")
         latches = self._latches
         answer = await self.request(EmergencyEnd(), urgent=True)
         with self._lock:

@@ -95,13 +95,8 @@ class EmergencyRequest(Strict):
     client: Annotated[str | None, Field(max_length=32, pattern=r"^[0-9A-Za-z_-]+$")] = None
     board_reset: bool = False
     """With a release: the board was reset (power-cycled) since it left Run by itself, so it
-    is not driving in Config (the server cannot tell a reset from the button's long press)."""
-
-    @model_validator(mode="after")
-    def _reset_goes_with_a_release(self) -> EmergencyRequest:
-        if self.board_reset and self.active:
-            raise ValueError("board_reset goes with a release (active: false)")
-        return self
+    is not driving in Config (the server cannot tell a reset from the button's long press).
+    Not read when latching."""
 
 
 class VelocityRequest(Strict):

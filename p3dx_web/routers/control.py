@@ -14,6 +14,7 @@ from .. import actions
 from ..command import REST
 from ..deps import AppSettings, Controller, ok_or_raise, result_body
 from ..followups import MAY_DRIVE_REASONS
+from ..robot import ResetNeeded
 from ..schemas import (
     Command,
     EmergencyRequest,
@@ -56,12 +57,19 @@ async def emergency(body: EmergencyRequest, controller: Controller) -> Any:
     the result null, and Emergency_Begin goes out first when the link returns. Releasing needs
     the link. A release the firmware answers NotAvailable to (it was not in Emergency) still
     releases the latch; one that takes a board that left Run by itself back to Config is
-    stopped again (409, `detail` says why, `board_reset_needed` true) unless `board_reset`
-    says the board was reset since. `emergency.source`: `page:<client>` (a dashboard),
+    stopped again (409, `detail` says why, `board_reset_needed` true); after that, a release
+    is refused before the wire (409, `sent` false) unless `board_reset` says the board was
+    reset since. `emergency.source`: `page:<client>` (a dashboard),
     `api` (a REST client), `firmware` (the board's watchdog or button), or null.
     """
     source = f"page:{body.client}" if body.client else "api"
-    answer = await controller.emergency(body.active, source, board_reset=body.board_reset)
+    try:
+        answer = await controller.emergency(body.active, source, board_reset=body.board_reset)
+    except ResetNeeded as exc:  # nothing sent: Emergency_End would restart it in Config
+        return JSONResponse({"result": Result.Error_Command_NotAvailable.name,
+                             "code": int(Result.Error_Command_NotAvailable), "sent": False,
+                             "detail": str(exc), "board_reset_needed": True,
+                             "emergency": controller.emergency_state()}, status_code=409)
     if answer is None:
         return {"result": None, "code": None, "sent": False, "emergency":
                 controller.emergency_state(), "detail": (

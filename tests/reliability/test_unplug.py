@@ -8,10 +8,17 @@ the exact order of what goes out when the board comes back.
 from __future__ import annotations
 
 from emulator.transport import EmulatorHandle
+from p3dx_web.followups import FOUND_IN_CONFIG
 from p3dx_web.profile import load_requests
 from protocol import MessageType, RunSetVelocity, encode
 from tests.reliability.scenarios import backoff_attempts_bound, to_run, truth_mode, unplug_replug
-from tests.web.conftest import DEMO_PROFILE_PATH, controller_of, running_client, server_settings
+from tests.web.conftest import (
+    DEMO_PROFILE_PATH,
+    controller_of,
+    running_client,
+    server_settings,
+    wait_for,
+)
 
 DOWN_WITHIN_S = 1.0 + 2.0
 """The issue's bound (about a second), with a margin for a loaded machine."""
@@ -42,18 +49,36 @@ def test_unplugged_board_goes_down_fast_refuses_commands_and_comes_back_zero_fir
     assert controller.arbiter.active_source(0.0) is None
 
 
-def test_board_reset_while_unplugged_gets_zero_then_probe_then_the_whole_profile(
+def test_board_reset_while_unplugged_is_stopped_then_released_saying_so_gets_the_profile(
     any_board: EmulatorHandle,
 ) -> None:
+    """Lost sight of in Run and found in Config: a reset, or the user button's long press
+    (driving, no watchdog), which look the same. Emergency_Begin before anything else, the
+    profile only after the operator says the board was reset."""
     board = any_board
     profile = load_requests(DEMO_PROFILE_PATH)
     with running_client(server_settings(board)) as client:
         to_run(client)
         cycle = unplug_replug(client, board, reset=True, hold=0.3)
+        caught = client.get("/api/state").json()
+        unsaid = client.post("/api/emergency", json={"active": False})
+        with board.lock:
+            mark = len(board.emulator.received)
+        said = client.post("/api/emergency", json={"active": False, "board_reset": True})
+        controller = controller_of(client)
+        wait_for(lambda: not controller.link.followups.profile_pending, what="the profile")
         state = client.get("/api/state").json()
+        with board.lock:
+            later = [f.message for f in list(board.emulator.received)[mark:] if f.message]
     kinds = [m.type for m in cycle.first_frames]
-    assert kinds[:2] == [MessageType.Run_SetVelocity, MessageType.Config_LED]  # zero, probe
-    pushed = cycle.first_frames[2 : 2 + len(profile)]
+    assert kinds[:3] == [MessageType.Run_SetVelocity, MessageType.Config_LED,  # zero, probe
+                         MessageType.Emergency_Begin]
+    assert MessageType.Config_Robot not in kinds[:3]  # nothing configured while it may drive
+    assert caught["needs_reset"] == FOUND_IN_CONFIG and caught["emergency"]["latched"]
+    assert unsaid.status_code == 409 and unsaid.json()["sent"] is False
+    assert said.status_code == 200, said.text
+    assert later[0].type is MessageType.Emergency_End, [m.type.name for m in later][:8]
+    pushed = [m for m in later if m.type in {r.type for r in profile}][-len(profile):]
     assert [encode(m) for m in pushed] == [encode(r) for r in profile]  # float32 on the wire
     assert state["mode"] == "config" == truth_mode(board)
     robot = next(r for r in profile if r.type is MessageType.Config_Robot)

@@ -138,9 +138,10 @@ def test_a_second_long_press_in_emergency_is_caught_and_only_a_said_reset_releas
             board.emulator.power_cycle()  # the operator resets it: Config, motors off
         wait_for(lambda: received_types(board).count(MessageType.Emergency_Begin) >= 3,
                  timeout=5.0, what="the reset board found in Config and stopped too")
+        before_unsaid = received_types(board).count(MessageType.Emergency_End)
         unsaid = client.post("/api/emergency", json={"active": False})
+        after_unsaid = received_types(board).count(MessageType.Emergency_End)
         said = client.post("/api/emergency", json={"active": False, "board_reset": True})
-        wrong = client.post("/api/emergency", json={"active": True, "board_reset": True})
         after = client.get("/api/state").json()
         with board.lock:
             mode, speeds = board.emulator.mode, board.emulator.wheel_speeds
@@ -148,8 +149,8 @@ def test_a_second_long_press_in_emergency_is_caught_and_only_a_said_reset_releas
     assert caught["needs_reset"] == LEFT_EMERGENCY_INTO_CONFIG
     assert caught["emergency"]["latched"] is True
     assert unsaid.status_code == 409 and unsaid.json()["board_reset_needed"] is True
+    assert unsaid.json()["sent"] is False and after_unsaid == before_unsaid  # not on the wire
     assert said.status_code == 200, said.text
-    assert wrong.status_code == 422
     assert after["mode"] == "config" and after["needs_reset"] is None
     assert after["emergency"]["latched"] is False
     assert mode is Mode.CONFIG and setpoints == (0.0, 0.0)  # reset: not driving

@@ -15,6 +15,7 @@ from fastapi.testclient import TestClient
 
 from emulator import Mode
 from emulator.transport import EmulatorHandle
+from p3dx_web.followups import FOUND_IN_CONFIG
 from protocol import MessageType
 
 from .conftest import controller_of, live_server, received_types, sent, server_settings, wait_for
@@ -72,17 +73,21 @@ def test_estop_stays_latched_across_a_reconnect(
     assert client.post("/api/velocity", json={"linear": 0.1, "angular": 0}).status_code == 409
 
 
-def test_board_reset_while_unplugged_is_found_in_config(
+def test_board_reset_while_unplugged_is_found_in_config_and_stopped(
     client: TestClient, board: EmulatorHandle
 ) -> None:
+    """A reset and the button's long press (driving in Config) look alike after the link
+    lost sight of the board in Run: Emergency_Begin, and the profile waits for a release
+    that says the board was reset (tests/reliability/test_unplug.py goes on from here)."""
     controller = controller_of(client)
     client.post("/api/mode", json={"mode": "run"})
     board.unplug()
     wait_for(lambda: not controller.link.connected, what="link down")
     board.replug(reset=True)
     wait_for(lambda: controller.link.ready and controller.mode.value != "unknown", what="link")
-    assert controller.mode.value == "config"
-    assert sent(board, MessageType.Config_PID)  # the profile was pushed again
+    assert controller.mode.value == "emergency" and board.emulator.mode is Mode.EMERGENCY
+    assert controller.health.needs_reset == FOUND_IN_CONFIG
+    assert sent(board, MessageType.Config_PID) == []  # the reset board: nothing while it may drive
 
 
 @pytest.fixture
