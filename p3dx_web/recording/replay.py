@@ -13,6 +13,7 @@ import bisect
 import dataclasses
 import json
 import logging
+import math
 import struct
 import threading
 import time
@@ -26,6 +27,7 @@ from mcap.reader import make_reader
 from pydantic import ValidationError
 
 from protocol import (
+    DEFAULT_ROBOT,
     FRAME_SIZE,
     FrameReader,
     MessageType,
@@ -38,6 +40,7 @@ from protocol import (
 
 from ..events import EventBus, OdometryOrigin
 from ..mode import ModeTracker, RobotMode
+from ..odometry import HostOdometry
 from ..robot import AcceptedConfig
 from ..schemas import LedConfig, PidConfig, RobotConfig
 from .channels import COMMAND, CONFIG, EXCHANGE, ODOMETRY, ORIGIN, WIRE
@@ -121,8 +124,10 @@ def _read(path: Path) -> Recording:
                     wire.append((stamp, frame["direction"], bytes.fromhex(frame["data"])))
                 elif channel.topic == EXCHANGE:
                     verdict = json.loads(message.data)
-                    wire.append((float(verdict.get("stamp", stamp)), "verdict",
-                                 b"1" if verdict["answered"] else b"0"))
+                    exact = float(verdict.get("stamp", stamp))
+                    if not math.isfinite(exact):
+                        raise ValueError(f"an /exchange stamp is {exact}")
+                    wire.append((exact, "verdict", b"1" if verdict["answered"] else b"0"))
                 elif channel.topic == ODOMETRY:
                     odometry.append((stamp, json.loads(message.data)))
                 elif channel.topic == COMMAND:
@@ -133,13 +138,13 @@ def _read(path: Path) -> Recording:
                     change = json.loads(message.data)
                     config.setdefault(change["kind"], change["values"])
                 else:
-                    origin = _origin(stamp, json.loads(message.data))
-                    after = origin.state["after"]
-                    origins.append((stamp if after is None else float(after), origin))
+                    keyed = _origin(stamp, json.loads(message.data))
+                    if keyed is not None:
+                        origins.append(keyed)
     except OSError as exc:
         raise ReplayError(exc.strerror or str(exc)) from exc
     except (McapError, ValueError, KeyError, TypeError, EOFError, AssertionError,
-            struct.error) as exc:
+            ArithmeticError, struct.error) as exc:
         raise ReplayError(f"not a readable MCAP recording ({exc.__class__.__name__}: {exc})"
                           ) from exc
     if not any(direction != "verdict" for _, direction, _ in wire):
@@ -154,9 +159,23 @@ def _with_source(item: ReplayedExchange, sources: dict[int, str]) -> ReplayedExc
     return dataclasses.replace(item, source=source) if source is not None else item
 
 
-def _origin(stamp: float, value: dict[str, Any]) -> OdometryOrigin:
-    return OdometryOrigin(stamp, str(value["reason"]), dict(value["state"]),
-                          str(value["mode"]), bool(value["first_status"]), int(value["seq"]))
+def _origin(stamp: float, value: Any) -> tuple[float, OdometryOrigin] | None:
+    """(key, origin) of a recorded origin: key is the stamp of the last exchange it took in
+    (its own stamp if none); None, with a warning, for one that cannot be restored."""
+    try:
+        origin = OdometryOrigin(stamp, str(value["reason"]), dict(value["state"]),
+                                RobotMode(value["mode"]).value, bool(value["first_status"]),
+                                int(value["seq"]))
+        HostOdometry(DEFAULT_ROBOT).restore(origin.state)  # all of it, or refused
+        after = origin.state["after"]
+        key = stamp if after is None else float(after)
+        if not math.isfinite(key):
+            raise ValueError(f"after is {key}")
+    except (KeyError, TypeError, ValueError, ArithmeticError) as exc:
+        log.warning("replay: an /odometry/origin that cannot be restored is skipped (%s: %s)",
+                    exc.__class__.__name__, exc)
+        return None
+    return key, origin
 
 
 def _accepted(values: dict[str, dict[str, Any]]) -> AcceptedConfig:

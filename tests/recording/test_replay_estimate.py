@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -103,3 +104,55 @@ def test_a_seek_shows_what_a_play_from_the_start_shows(mid_drive: dict[str, Any]
             assert shown == controller.latest_odometry and shown["stamp"] in by_stamp
             assert as_on_the_wire(shown) == as_on_the_wire(by_stamp[shown["stamp"]])
             assert shown["stamp"] == status["recorded"]["stamp"]
+
+
+def rewritten(source: Path, target: Path, topic: str, change: Any) -> Path:
+    """A copy of source with every message on topic passed through change(dict) -> dict,
+    written with `mcap`'s own writer (channels and schemas as they were)."""
+    import json
+
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with source.open("rb") as stream, target.open("wb") as out:
+        reader = make_reader(stream)
+        writer = Writer(out)
+        writer.start()
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            if channel.id not in channels:
+                if schema is not None and schema.id not in schemas:
+                    schemas[schema.id] = writer.register_schema(schema.name, schema.encoding,
+                                                                schema.data)
+                channels[channel.id] = writer.register_channel(
+                    channel.topic, channel.message_encoding,
+                    schemas[schema.id] if schema is not None else 0)
+            data = message.data
+            if channel.topic == topic:
+                data = json.dumps(change(json.loads(data))).encode()
+            writer.add_message(channels[channel.id], message.log_time, data, message.publish_time)
+        writer.finish()
+    return target
+
+
+@pytest.mark.parametrize("name, change", [
+    ("a mode that is none", lambda o: {**o, "mode": "bogus"}),
+    ("a state without its reckoner", lambda o: {**o, "state": {"after": None}}),
+    ("an endless seq", lambda o: {**o, "seq": float("inf")}),
+])
+def test_an_origin_that_cannot_be_restored_is_skipped_and_the_replay_plays(
+        mid_drive: dict[str, Any], tmp_path: Path, name: str, change: Any) -> None:
+    path = rewritten(mid_drive["path"], tmp_path / "odd.mcap", "/odometry/origin", change)
+    with replayed(path) as (client, seen):
+        assert client.app.state.replay._thread.is_alive()  # type: ignore[attr-defined]
+    assert len(seen.messages) > 50
+
+
+def test_a_stamp_that_is_no_number_is_refused(mid_drive: dict[str, Any], tmp_path: Path) -> None:
+    from p3dx_web.recording.replay import ReplayError, check
+
+    path = rewritten(mid_drive["path"], tmp_path / "nan.mcap", "/exchange",
+                     lambda e: {**e, "stamp": float("nan")})
+    with pytest.raises(ReplayError, match="stamp is nan"):
+        check(path)
