@@ -67,6 +67,8 @@ class MotionRunner:
 
     def __init__(self, controller: RobotController) -> None:
         self.controller = controller
+        self.cancels = 0
+        """How many times `cancel` was called, a motion running or not."""
         self.motion: Motion | None = None
         self.id: str | None = None
         self.stamp = 0.0
@@ -102,7 +104,10 @@ class MotionRunner:
         return self.id
 
     def cancel(self, reason: str = "cancelled by the API") -> bool:
-        """Cancel the running motion (zero goes out at once); False if none was running."""
+        """Cancel the running motion (zero goes out at once); False if none was running.
+        Every call is counted (`cancels`), so a sequence of motions (a calibration run)
+        asked to stop between two of them stops too."""
+        self.cancels += 1
         return self._end(MotionState.CANCELLED, reason)
 
     def status(self) -> dict[str, Any] | None:

@@ -249,7 +249,7 @@ class Calibration:
             self._fail(run, "no odometry yet")
             return
         run.begin(pose, self._truth(), self._ticks())
-        gaps = self._gaps()
+        gaps, cancels = self._gaps(), self.runner.cancels
         if run.direction == "straight":
             limits = self.limits.tighter(CHECK_LINEAR, SQUARE_ANGULAR)
             legs = straight_leg(self.side, limits)
@@ -257,6 +257,9 @@ class Calibration:
             limits = self.limits.tighter(SQUARE_LINEAR, SQUARE_ANGULAR)
             legs = square_legs(pose, self.side, run.direction, limits)
         for leg in legs:
+            if self.runner.cancels != cancels:  # DELETE /api/motion between two legs
+                self._fail(run, "cancelled by the API")
+                return
             if self.host_geometry() != self.geometry:
                 self._fail(run, "the geometry changed during the calibration")
                 return
@@ -272,6 +275,9 @@ class Calibration:
                 self._fail(run, f"{leg.kind} {leg.state.value}: {leg.reason}")
                 return
         await asyncio.sleep(REST_WAIT)
+        if self.runner.cancels != cancels:  # asked to stop after the last leg: no next run
+            self._fail(run, "cancelled by the API")
+            return
         end = self._host_pose()
         assert end is not None
         run.finish(end, self._truth(), self._ticks())

@@ -226,3 +226,31 @@ def test_bad_input_a_stop_mid_square_and_abandon_change_nothing(tmp_path: Path) 
                            json={"measure": "truth", "distance": 0.5}).status_code == 202
         assert client.delete("/api/calibration").json()["state"] == "abandoned"  # mid-drive
         wait_for(lambda: controller.wire_command.linear == 0.0, what="zero after abandoning")
+
+
+def test_a_motion_cancel_between_two_legs_stops_the_square(tmp_path: Path) -> None:
+    """DELETE /api/motion that lands after one leg is done and before the next starts (the
+    calibration's own loop has not seen it yet) still ends the run: nothing drives on."""
+    profile, physics = write_profiles(tmp_path, wrong_left_ticks=False)
+    settings = Settings(demo=True, viser=False, foxglove=False, profile=profile,
+                        demo_profile=physics)
+    with running_client(settings) as client:
+        controller = controller_of(client)
+        runner = client.app.state.motions  # type: ignore[attr-defined]
+        run_mode(client)
+        answer = client.post("/api/calibration", json={"side": 0.5, "runs": 1,
+                                                       "measure": "operator"})
+        assert answer.status_code == 202, answer.text
+        wait_for(lambda: runner.motion is not None and runner.motion.state.value == "done",
+                 timeout=30, interval=0.001, what="the first leg done")
+        deleted = client.delete("/api/motion")
+        state = wait_for(lambda: (s := client.get("/api/calibration").json())["state"]
+                         == "run_failed" and s, timeout=5, what="the run failed")
+        motions = runner.cancels
+        time.sleep(1.0)
+        still = runner.motion
+        wait_for(lambda: controller.wire_command.linear == 0.0, what="zero")
+    assert deleted.status_code == 200
+    assert "cancelled" in state["reason"] and state["runs"][0]["state"] == "failed"
+    assert still is None or not still.running  # no leg started after the cancel
+    assert runner.cancels == motions
