@@ -87,6 +87,9 @@ class FoxgloveHub:
         self.sessions: set[FoxgloveSession] = set()
         self.statuses: dict[str, tuple[int, str]] = {}
         self._tap: _WireTap | None = None
+        self.driving: FoxgloveSession | None = None
+        """The session whose Teleop commands the `foxglove` source carries (one at a time)."""
+        self._driving_until = 0.0
         self._subscribed: frozenset[str] = frozenset()
         """Topics some session subscribes to: only their messages are built."""
         self._task: asyncio.Task[None] | None = None
@@ -101,6 +104,22 @@ class FoxgloveHub:
         """A new session: it is told the current status lines."""
         self.sessions.add(session)
         self._update_statuses(force_to=session)
+
+    def take_seat(self, session: FoxgloveSession, hold: float) -> bool:
+        """Whether session may drive now: nobody else does, or the other driver's last
+        command is older than hold (s, the command timeout). Holding it renews it."""
+        now = time.monotonic()
+        if self.driving not in (None, session) and now < self._driving_until:
+            return False
+        self.driving, self._driving_until = session, now + hold
+        return True
+
+    def leave_seat(self, session: FoxgloveSession) -> bool:
+        """session stopped commanding; True if it was the driver (the seat is free)."""
+        if self.driving is not session:
+            return False
+        self.driving = None
+        return True
 
     def leave(self, session: FoxgloveSession) -> None:
         """A session ended."""

@@ -179,6 +179,10 @@ class FoxgloveSession:
                       '{"linear": {"x": m/s}, "angular": {"z": rad/s}} with finite numbers')
             return
         self._check_rate()
+        if not self.hub.take_seat(self, self._timeout):
+            self.warn("seat", wsproto.WARNING, "another Foxglove client is driving: its "
+                      "commands go on until it stops (or they lapse); nothing was sent")
+            return
         settings = self.hub.controller.settings
         linear = max(-settings.max_linear, min(settings.max_linear, twist[0]))
         angular = max(-settings.max_angular, min(settings.max_angular, twist[1]))
@@ -211,6 +215,8 @@ class FoxgloveSession:
         if not self._commanded:
             return
         self._commanded = False
+        if not self.hub.leave_seat(self):
+            return  # another session drives: its command stands
         with contextlib.suppress(Exception):
             self.hub.controller.release(FOXGLOVE)
 

@@ -267,3 +267,38 @@ def test_foxglove_input_cancels_a_motion_that_then_stays_stopped(board: Emulator
         finally:
             fox.close()
         assert not moving_setpoints(board)
+
+
+def test_one_foxglove_client_drives_at_a_time(board: EmulatorHandle) -> None:
+    """A second Teleop panel is refused while the first drives, and its leaving does not cut
+    the first one's drive; once the first stops, the second may drive."""
+    with fox_server(board, foxglove_control=True) as (client, url):
+        to_run(client)
+        first, second = FoxClient.open(url), FoxClient.open(url)
+        try:
+            first.advertise_twist(7)
+            second.advertise_twist(7)
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:  # both publish; only the first one's goes out
+                first.publish_twist(7, 0.3, 0.0)
+                second.publish_twist(7, -0.2, 0.0)
+                first.pump(0.025)
+                second.pump(0.025)
+            reverse = [m for m in nonzero_commands(board) if m.linear < 0]
+            second.send({"op": "unadvertise", "channelIds": [7]})
+            drive(first, 0.4)
+            assert moving_setpoints(board)  # the second one's leaving did not stop it
+            first.send({"op": "unadvertise", "channelIds": [7]})
+            wait_for(lambda: not moving_setpoints(board), timeout=1.0, what="zero")
+            second.advertise_twist(8)
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                second.publish_twist(8, -0.2, 0.0)
+                second.pump(0.05)
+            taken = [m for m in nonzero_commands(board) if m.linear < 0]
+        finally:
+            first.close()
+            second.close()
+    assert reverse == []
+    assert any("another Foxglove client is driving" in s["message"] for s in second.statuses)
+    assert taken  # the seat was free again
