@@ -45,13 +45,17 @@ LEFT_EMERGENCY_INTO_CONFIG = (
     "reset), where its motors may be driving at the last setpoint with no watchdog: "
     "Emergency_Begin sent again. Reset the board (power-cycle it), then release the e-stop "
     "saying so (`board_reset: true`).")
+LONG_PRESS_IN_CONFIG = (
+    "the board had left Run into Config (the user button's long press), where its motors "
+    "drive at the last setpoint with no watchdog: Emergency_Begin stopped it. Reset the board "
+    "(power-cycle it), then release the e-stop saying so (`board_reset: true`).")
 FOUND_IN_CONFIG = (
     "the link lost sight of the board while it was not in Config, and found it in Config "
     "again (a reset, or the user button's long press, which leaves the motors driving with "
     "no watchdog): Emergency_Begin sent. Reset the board (power-cycle it), then release the "
     "e-stop saying so (`board_reset: true`).")
 MAY_DRIVE_REASONS = frozenset({MAY_DRIVE_IN_CONFIG, LEFT_EMERGENCY_INTO_CONFIG,
-                               FOUND_IN_CONFIG})
+                               FOUND_IN_CONFIG, LONG_PRESS_IN_CONFIG})
 """Latch reasons that hold until the board is known to be reset."""
 
 
@@ -126,6 +130,10 @@ class Followups:
         log.error("%s", reason)
         self._on_latch(reason, needs_reset)
         answer = send_retrying(EmergencyBegin(), transact)
+        if reason == LEFT_RUN and answer is not None and answer.result == Result.Ok:
+            # Emergency_Begin only works outside Emergency, and Run was ruled out: it was in
+            # Config (the long press), so a release would restart its motors there.
+            self._on_latch(LONG_PRESS_IN_CONFIG, True)
         self.run(self.tracker.observe(MessageType.Emergency_Begin, answer), transact)
 
     def _push_profile(self, transact: Transact) -> None:

@@ -229,10 +229,9 @@ class RobotLink:
         treated like one that left Run by itself. Not at start-up, nor after an action
         (a power cycle) that says what the board is."""
         lost_in = self._mode_lost if self._mode_lost is not None else self.tracker.mode
-        self._mode_lost = None
-        if self._learned_once and not after_action and lost_in is not RobotMode.CONFIG:
+        first = not self._learned_once
+        if not first and not after_action and lost_in is not RobotMode.CONFIG:
             self.followups.left_run_by_itself = True
-        self._learned_once = True
         if self._wire is not None:
             self._wire.recovered = False
         self.tracker.reset()
@@ -241,6 +240,11 @@ class RobotLink:
         if self.estop_latched:
             self._execute(Job(EmergencyBegin()))
         self._execute(Job(RunSetVelocity(0.0, 0.0)))
+        if first and self.tracker.mode is RobotMode.EMERGENCY:
+            # Found in Emergency with no history: it may have left Run into Config before
+            # (the button's long press), and a release would restart its motors there.
+            self.followups.left_run_by_itself = True
+        self._mode_lost, self._learned_once = None, True  # learnt (a drop above keeps them)
         self.ready = True
         self._queue.next_poll = time.monotonic() + self._queue.period
 

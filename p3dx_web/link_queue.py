@@ -55,9 +55,9 @@ class LinkQueue:
         self.paused = False
         self.stopping = False
         self.accepting = False
+        """False while the link is down or stopping: new requests fail at once."""
         self.epoch = 0
         """How many times the queue was closed (the link went down)."""
-        """False while the link is down or stopping: new requests fail at once."""
 
     def put(self, job: Job, *, urgent: bool, why_not: str) -> None:
         """Queue job (urgent: ahead of everything), or fail it with why_not if not accepting."""

@@ -144,6 +144,9 @@ class RobotController:
         epoch = self.link.epoch
         now = self.hold(source, linear, angular)
         with self._lock:
+            if self.link.epoch != epoch:  # the link dropped under it: the command is void
+                self.arbiter.release(source)
+                raise LinkClosed(f"serial link {self.link.url} went down")
             twist = self.arbiter.step(now)
         return self._push(twist, epoch)
 
@@ -219,13 +222,14 @@ class RobotController:
                 return None
         if not self.link.connected:
             raise LinkClosed("the serial link is down; the e-stop stays latched")
+        latches = self._latches  # a latch made while this is under way stands
         if board_reset:
             await asyncio.wrap_future(self.link.run_on_link(self._board_was_reset,
                                                             relearn=False))
         elif self.health.needs_reset in MAY_DRIVE_REASONS:
             # Emergency_End would restart its motors in Config, at the old setpoint.
-            raise ResetNeeded(self.health.needs_reset or "")
-        latches = self._latches
+            raise ResetNeeded(f"{self.health.needs_reset} Nothing was sent: release from the "
+                              "dashboard, or POST /api/emergency with board_reset: true.")
         answer = await self.request(EmergencyEnd(), urgent=True)
         with self._lock:
             if self._latches != latches:  # someone latched again meanwhile: that one stands

@@ -229,12 +229,13 @@ class Calibration:
         run = self._current()
         assert run is not None
         self.step, self.reason = Step.DRIVING, None
-        self._task = asyncio.get_running_loop().create_task(self._drive(run))
+        cancels = self.runner.cancels  # a DELETE /api/motion from here on ends the run
+        self._task = asyncio.get_running_loop().create_task(self._drive(run, cancels))
         self.controller.state_changed()
 
-    async def _drive(self, run: Run) -> None:
+    async def _drive(self, run: Run, cancels: int) -> None:
         try:
-            await self._drive_legs(run)
+            await self._drive_legs(run, cancels)
         except asyncio.CancelledError:
             if run.state is RunState.DRIVING:
                 run.fail("abandoned")
@@ -243,13 +244,13 @@ class Calibration:
             log.exception("calibration run %d", run.index)
             self._fail(run, f"{type(exc).__name__}: {exc}")
 
-    async def _drive_legs(self, run: Run) -> None:
+    async def _drive_legs(self, run: Run, cancels: int) -> None:
         pose = self._host_pose()
         if pose is None:
             self._fail(run, "no odometry yet")
             return
         run.begin(pose, self._truth(), self._ticks())
-        gaps, cancels = self._gaps(), self.runner.cancels
+        gaps = self._gaps()
         if run.direction == "straight":
             limits = self.limits.tighter(CHECK_LINEAR, SQUARE_ANGULAR)
             legs = straight_leg(self.side, limits)

@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 from emulator import Emulator, EmulatorConfig, Mode
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.app import create_app
-from p3dx_web.followups import LEFT_EMERGENCY_INTO_CONFIG, MAY_DRIVE_IN_CONFIG
+from p3dx_web.followups import LEFT_EMERGENCY_INTO_CONFIG, LONG_PRESS_IN_CONFIG
 from p3dx_web.settings import Settings
 from protocol import ConfigLed, MessageType, ModeChangeRun, Result, encode
 
@@ -98,17 +98,20 @@ def test_long_press_in_run_is_stopped_with_emergency_begin_and_latched(
         notice = next_event(teleop, "estop_latched")
         state = client.get("/api/state").json()
         refused = client.post("/api/velocity", json={"linear": 0.1, "angular": 0.0})
-        # Releasing would take it back to Config with its motors restarted: stopped again.
+        # Emergency_Begin answered Ok: it was in Config, not in Emergency (the watchdog), so
+        # releasing would restart its motors there: refused before the wire.
         release = client.post("/api/emergency", json={"active": False})
         after = client.get("/api/state").json()
     assert state["emergency"] == {"active": True, "latched": True, "source": "firmware"}
     assert "long press" in str(notice["message"])
     assert refused.status_code == 409
-    assert release.status_code == 409 and release.json()["detail"] == MAY_DRIVE_IN_CONFIG
-    assert after["emergency"]["latched"] is True and after["needs_reset"] == MAY_DRIVE_IN_CONFIG
+    assert release.status_code == 409 and release.json()["sent"] is False
+    assert LONG_PRESS_IN_CONFIG in release.json()["detail"]
+    assert after["emergency"]["latched"] is True and after["needs_reset"] == LONG_PRESS_IN_CONFIG
     assert board.emulator.mode is Mode.EMERGENCY
     types = received_types(board)
-    assert types.count(MessageType.Emergency_Begin) == 2
+    assert types.count(MessageType.Emergency_Begin) == 1
+    assert MessageType.Emergency_End not in types  # the motors never restarted
 
 
 def test_a_second_long_press_in_emergency_is_caught_and_only_a_said_reset_releases(

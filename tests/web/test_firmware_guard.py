@@ -100,18 +100,27 @@ def test_power_up_gains_say_not_configured_to_move(board: EmulatorHandle) -> Non
     assert answer["configured"] is False and answer["warning"] == DEFAULT_GAINS
 
 
-def test_profile_is_pushed_on_leaving_emergency_into_config(board: EmulatorHandle) -> None:
+def test_found_in_emergency_at_start_a_release_into_config_needs_a_said_reset(
+    board: EmulatorHandle
+) -> None:
+    """Found in Emergency with no history, the board may have left Run into Config before it
+    (the long press): released into Config it is stopped again; released saying the board
+    was reset, it gets its profile."""
     with board.lock:
         board.emulator.press_user_button()  # Emergency before the server starts (from Config)
     wait_for(lambda: board.emulator.mode is Mode.EMERGENCY, what="the button press")
     with running_client(server_settings(board)) as client:
         assert client.get("/api/state").json()["mode"] == "emergency"
         assert not sent(board, MessageType.Config_PID)
-        release = client.post("/api/emergency", json={"active": False})
+        unsaid = client.post("/api/emergency", json={"active": False})
+        stopped = board.emulator.mode
+        said = client.post("/api/emergency", json={"active": False, "board_reset": True})
         wait_for(lambda: controller_of(client).mode.value == "config", what="config")
         wait_for(lambda: client.get("/api/state").json()["configured"] is True,
                  what="the profile pushed")
-    assert release.status_code == 200
+    assert unsaid.status_code == 409 and unsaid.json()["board_reset_needed"] is True
+    assert stopped is Mode.EMERGENCY
+    assert said.status_code == 200, said.text
     assert len(sent(board, MessageType.Config_PID)) == 1
 
 
