@@ -77,7 +77,10 @@ def test_board_reset_while_unplugged_is_stopped_then_released_saying_so_gets_the
     assert caught["needs_reset"] == FOUND_IN_CONFIG and caught["emergency"]["latched"]
     assert unsaid.status_code == 409 and unsaid.json()["sent"] is False
     assert said.status_code == 200, said.text
-    assert later[0].type is MessageType.Emergency_End, [m.type.name for m in later][:8]
+    kinds_later = [m.type for m in later]
+    released = kinds_later.index(MessageType.Emergency_End)
+    # before the release only the Emergency polls went out: status and the Config probe
+    assert set(kinds_later[:released]) <= {MessageType.Run_GetStatus, MessageType.Config_LED}
     pushed = [m for m in later if m.type in {r.type for r in profile}][-len(profile):]
     assert [encode(m) for m in pushed] == [encode(r) for r in profile]  # float32 on the wire
     assert state["mode"] == "config" == truth_mode(board)
