@@ -84,7 +84,9 @@ def test_rotation_and_quota(tmp_path: Path) -> None:
     assert recorder.join(20)
     left = files.recordings(tmp_path)
     assert len(writer.files) > len(left) >= 2 and writer.deleted
-    assert sum(p.stat().st_size for p in left) <= 60_000 + 25_000
+    # the quota counts finished files; the newest, never deleted, may pass max_bytes by the
+    # chunk open when it rotated, plus its summary (allowed one more chunk's worth)
+    assert sum(p.stat().st_size for p in left) <= 60_000 + 20_000 + 2 * 4096
     assert [p.name for p in left] == writer.files[-len(left):]  # the oldest went first
     for path in left:
         with path.open("rb") as stream:
