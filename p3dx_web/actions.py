@@ -28,3 +28,11 @@ def already(mode: str) -> str:
     """The note for a mode request that needed nothing."""
     return f"already in {mode} mode; nothing sent"
 
+
+
+def stopped_again(controller: RobotController, active: bool) -> str | None:
+    """After an e-stop release: why the server latched it again at once (the release took a
+    board that may drive into Config), or None if it did not."""
+    if active or not (controller.arbiter.latched and controller.latch_source == "firmware"):
+        return None
+    return controller.health.needs_reset or "the release was stopped again by the server"

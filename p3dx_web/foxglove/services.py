@@ -86,6 +86,9 @@ async def call(session: FoxgloveSession, call: wsproto.ServiceCall) -> str | byt
             if not isinstance(active, bool):
                 return failure('e-stop takes {"data": true | false}')
             answer = await controller.emergency(active, SOURCE)
+            again = actions.stopped_again(controller, active)
+            if again is not None:  # as REST answers it: not a success
+                return _respond(call, False, again)
         elif call.service_id in (2, 3):
             mode = "run" if call.service_id == 2 else "config"
             answer = await actions.change_mode(controller, mode)

@@ -34,7 +34,7 @@ from .. import actions, events
 from ..command import ROS2
 from ..link import LinkClosed, LinkTimeout
 from ..robot import CommandRefused, RobotController, consume
-from ..schemas import LedConfig, PidConfig, RobotConfig
+from ..schemas import LedConfig, PidConfig, RobotConfig, config_body
 from ..settings import Settings
 from .environment import INSTALL_HINT, available, node_environment
 from .params import nest
@@ -204,9 +204,9 @@ class Ros2Bridge:
                 return {"ok": True, "result": "LinkDown",
                         "detail": "latched on the server; sent when the link returns"}
             reply = _result(answer)
-            controller = self.controller
-            if not active and controller.arbiter.latched and controller.latch_source == "firmware":
-                reply.update(ok=False, detail=controller.health.needs_reset)  # stopped again
+            again = actions.stopped_again(self.controller, active)
+            if again is not None:
+                reply.update(ok=False, detail=again)
             return reply
         if kind == "mode":
             mode = str(message["mode"])
@@ -222,9 +222,7 @@ class Ros2Bridge:
 
     def _config(self) -> dict[str, dict[str, Any]]:
         accepted = self.controller.config
-        return {"robot": RobotConfig.of(accepted.robot).model_dump(),
-                "pid": PidConfig.of(accepted.pid).model_dump(),
-                "led": LedConfig.of(accepted.led).model_dump()}
+        return config_body(accepted.robot, accepted.pid, accepted.led)
 
     async def _diagnostics(self) -> None:
         while True:

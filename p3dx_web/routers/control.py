@@ -77,10 +77,10 @@ async def emergency(body: EmergencyRequest, controller: Controller) -> Any:
                     "goes out first when the link returns")}
     out: dict[str, Any] = {**result_body(answer), "sent": True,
                            "emergency": controller.emergency_state()}
-    if not body.active and controller.arbiter.latched and controller.latch_source == "firmware":
-        # The server stopped it again itself: the release took it somewhere unsafe.
-        out["detail"] = controller.health.needs_reset
-        out["board_reset_needed"] = controller.health.needs_reset in MAY_DRIVE_REASONS
+    again = actions.stopped_again(controller, body.active)
+    if again is not None:  # the release took it somewhere unsafe: stopped again
+        out["detail"] = again
+        out["board_reset_needed"] = again in MAY_DRIVE_REASONS
         return JSONResponse(out, status_code=409)
     return out
 
