@@ -298,3 +298,9 @@ class MotionStatus(BaseModel):
     remaining_angle: float | None = Field(description="rad")
     closest: list[float] | None = Field(None, description="path: closest approach to each "
                                                           "waypoint so far (m)")
+
+
+def config_body(robot: ConfigRobot, pid: ConfigPid, led: ConfigLed) -> dict[str, dict[str, Any]]:
+    """An accepted configuration as the API shows it, by kind (SI units, API names)."""
+    return {"robot": RobotConfig.of(robot).model_dump(), "pid": PidConfig.of(pid).model_dump(),
+            "led": LedConfig.of(led).model_dump()}

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from .. import __version__
 from ..events import Event
-from ..schemas import LedConfig, PidConfig, RobotConfig
+from ..schemas import config_body
 from . import files
 from .channels import CONFIG, Record, json_bytes, origin_record
 from .recorder import Recorder, Truth
@@ -42,9 +42,7 @@ class RecordingStopped(Event):
 def config_values(controller: RobotController) -> dict[str, dict[str, Any]]:
     """The accepted configuration as the API shows it, by kind."""
     config = controller.config
-    return {"robot": RobotConfig.of(config.robot).model_dump(),
-            "pid": PidConfig.of(config.pid).model_dump(),
-            "led": LedConfig.of(config.led).model_dump()}
+    return config_body(config.robot, config.pid, config.led)
 
 
 class RecordingService:

@@ -12,7 +12,7 @@ from fastapi import APIRouter, HTTPException, Request
 from .. import __version__
 from ..deps import AppSettings, Controller
 from ..odometry import Pose
-from ..schemas import LedConfig, PidConfig, RobotConfig
+from ..schemas import config_body
 
 router = APIRouter(prefix="/api", tags=["state"])
 
@@ -53,11 +53,8 @@ async def state(request: Request, controller: Controller) -> dict[str, Any]:
         },
         "odometry": controller.latest_odometry,
         "odometry_age": odometry_age(controller.latest_odometry),
-        "config": {
-            "robot": RobotConfig.of(controller.config.robot).model_dump(),
-            "pid": PidConfig.of(controller.config.pid).model_dump(),
-            "led": LedConfig.of(controller.config.led).model_dump(),
-        },
+        "config": config_body(controller.config.robot, controller.config.pid,
+                              controller.config.led),
         "command": {"linear": command.linear, "angular": command.angular,
                     "source": command.source},
         "emergency": controller.emergency_state(),
