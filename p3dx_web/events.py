@@ -187,8 +187,9 @@ class EventBus:
             self.remove_listener(listener)
 
     def wants(self, kind: type[Event]) -> bool:
-        """Whether any listener accepts kind: a cheap check before building a costly event."""
-        return bool(self._targets(kind))
+        """Whether any listener accepts kind: a cheap check before building a costly event
+        (never while muted: nothing would be delivered)."""
+        return not self.muted and bool(self._targets(kind))
 
     def publish(self, event: Event) -> None:
         """Deliver event on the loop thread (from any thread; dropped if the loop is closed)."""
