@@ -28,7 +28,6 @@ class Job:
 
     request: Request
     futures: list[Future[Any]] = field(default_factory=list)
-    retries: int = 0
     action: Callable[[], Any] | None = None
     """Run on the link thread instead of sending request; its result goes to the futures."""
     relearn: bool = True

@@ -12,11 +12,11 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from dataclasses import dataclass
 from typing import Any
 
 from protocol import ConfigRobot, Response, heading_from_orientation, yaw_quaternion
 
+from .motion import Pose  # one planar pose type (defined with the pure planners)
 from .reckoner import CONTROL_HZ, DeadReckoner, ErrorModel, Geometry
 
 log = logging.getLogger(__name__)
@@ -100,15 +100,6 @@ class HostOdometry:
             self.reckoner.reset(x, y, theta)
             self.resets += 1
             return Pose(self.reckoner.x, self.reckoner.y, self.reckoner.theta)
-
-
-@dataclass(frozen=True)
-class Pose:
-    """A planar pose in the odom frame: m, m, rad (CCW positive)."""
-
-    x: float
-    y: float
-    theta: float
 
 
 def odometry_message(reckoner: DeadReckoner, status: Response, stamp: float,

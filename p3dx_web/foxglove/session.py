@@ -184,13 +184,12 @@ class FoxgloveSession:
                       "commands go on until it stops (or they lapse); nothing was sent")
             return
         settings = self.hub.controller.settings
-        linear = max(-settings.max_linear, min(settings.max_linear, twist[0]))
-        angular = max(-settings.max_angular, min(settings.max_angular, twist[1]))
-        if (linear, angular) != twist:
+        linear, angular = twist
+        if abs(linear) > settings.max_linear or abs(angular) > settings.max_angular:
             self.warn("clamp", wsproto.INFO, f"command clamped to the server limits "
                       f"({settings.max_linear} m/s, {settings.max_angular} rad/s)")
         try:
-            self._commanded = True
+            self._commanded = True  # the arbiter clamps it to those limits
             consume(self.hub.controller.command(FOXGLOVE, linear, angular))
         except (CommandRefused, LinkClosed) as exc:
             self.warn("refused", wsproto.WARNING, f"command refused: {exc}")
