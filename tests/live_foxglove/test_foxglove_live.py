@@ -113,6 +113,20 @@ def test_a_client_that_disconnects_mid_drive_stops_the_robot(board: EmulatorHand
         wait_for(lambda: not moving_setpoints(board), timeout=2.0, what="zero after disconnect")
 
 
+def test_a_vanished_client_stops_the_robot_long_before_its_command_would_lapse(
+        board: EmulatorHandle) -> None:
+    """With a 5 s command timeout, only the disconnect itself can be what stops it."""
+    with fox_server(board, foxglove_control=True, command_timeout=5.0) as (client, url):
+        to_run(client)
+        fox = FoxClient.open(url)
+        fox.advertise_twist(7)
+        drive(fox, 0.6)
+        assert moving_setpoints(board)
+        fox.close()
+        wait_for(lambda: not moving_setpoints(board), timeout=1.0,
+                 what="zero at the disconnect, not at the 5 s timeout")
+
+
 @pytest.mark.parametrize("case", ["no --foxglove-control", "foreign origin", "no token"])
 def test_control_is_refused_and_nothing_moves(board: EmulatorHandle, case: str) -> None:
     overrides: dict[str, Any] = {"foxglove_control": case != "no --foxglove-control"}

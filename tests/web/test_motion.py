@@ -271,6 +271,10 @@ def test_a_mode_change_fails_it(rig: tuple[TestClient, Recorder], board: Emulato
     assert "mode" in status["reason"] or "emergency" in status["reason"], status
     with board.lock:
         assert board.emulator.setpoints == (0.0, 0.0) or board.emulator.mode.name == "EMERGENCY"
+    ended = len(sent(board, MessageType.Run_SetVelocity))
+    time.sleep(0.3)
+    later = sent(board, MessageType.Run_SetVelocity)[ended:]
+    assert all((m.linear, m.angular) == (0.0, 0.0) for m in later)  # nothing drove on
 
 
 def test_a_second_motion_replaces_the_first(rig: tuple[TestClient, Recorder]) -> None:
