@@ -1,17 +1,26 @@
-"""`p3dx-emulator`: run the emulated Pioneer-3DX board behind a pty or a TCP port."""
+"""`p3dx-emulator`: run the emulated Pioneer-3DX board behind a pty or a TCP port.
+
+By default it is the real board: 115200 baud on both directions, answers sent blocking (a
+byte sent while it answers is held, a second one overruns), the control loop and the HAL
+clock stalled while it answers. `--baud 0` gives an unpaced line for fast tests.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 import threading
 import tomllib
-from typing import Any
+from typing import Any, TextIO
 
+from . import controls
 from .board import Emulator
 from .config import EmulatorConfig
 from .transport import EmulatorHandle, serve_pty, serve_tcp
+
+REAL_BAUD = 115200
 
 
 def _host_port(text: str) -> tuple[str, int]:
@@ -30,17 +39,29 @@ def _rate(text: str) -> float:
     return value
 
 
+def _baud(text: str) -> int:
+    """--baud: a positive rate, or 0 for the unpaced line."""
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"a baud rate is a whole number >= 0, got {text!r}")
+    return int(text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
-    parser = argparse.ArgumentParser(prog="p3dx-emulator", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="p3dx-emulator", description=__doc__, epilog=controls.HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     where = parser.add_mutually_exclusive_group(required=True)
     where.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal")
     where.add_argument("--tcp", type=_host_port, metavar="HOST:PORT", help="listen on TCP")
     parser.add_argument("--link", metavar="PATH", help="with --pty: make PATH a symlink to it")
-    parser.add_argument("--baud", type=int,
-                        help="pace each direction to this baud rate, and the board's blocking "
-                             "answers with it (115200 is the real board: a byte sent while it "
-                             "answers is held or overruns); without it answers take no time")
+    parser.add_argument("--baud", type=_baud, default=REAL_BAUD,
+                        help="pace each direction to this rate, and the board's blocking "
+                             "answers with it (default 115200, the real board: a byte sent "
+                             "while it answers is held or overruns, and the control loop "
+                             "stalls meanwhile); 0: an unpaced line, answers take no time")
+    parser.add_argument("--control", action="store_true",
+                        help="read board controls on stdin, one command a line (below)")
     parser.add_argument("--drop-rate", type=_rate, default=0.0, help="per-byte drop probability")
     parser.add_argument("--corrupt-rate", type=_rate, default=0.0, help="per-byte bit-flip rate")
     parser.add_argument("--seed", type=int, help="seed for faults and wheel slip")
@@ -91,13 +112,31 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
     return EmulatorConfig.from_mapping(values)
 
 
+def read_controls(handle: EmulatorHandle, lines: TextIO, log: TextIO) -> None:
+    """Apply each command line to the board until EOF; acknowledgements, errors and dumps
+    go to log (one line each)."""
+    for line in lines:
+        if not line.strip():
+            continue
+        try:
+            action = controls.parse(line)
+            state = handle.control(action)
+        except (ValueError, RuntimeError) as exc:
+            print(f"p3dx-emulator: control: {exc}", file=log, flush=True)
+            continue
+        if state is not None:
+            print(f"p3dx-emulator: state {json.dumps(state)}", file=log, flush=True)
+        else:
+            print(f"p3dx-emulator: control: ok {line.strip()}", file=log, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Serve until SIGINT or SIGTERM."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         emulator = Emulator(config_from_args(args))
-        faults = {"baud": args.baud, "drop_rate": args.drop_rate,
+        faults = {"baud": args.baud or None, "drop_rate": args.drop_rate,
                   "corrupt_rate": args.corrupt_rate, "seed": args.seed}
         handle: EmulatorHandle
         if args.pty:
@@ -117,6 +156,9 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signum, lambda *_: stop.set())
     with handle:
         print(ready, flush=True)
+        if args.control:
+            threading.Thread(target=read_controls, args=(handle, sys.stdin, sys.stderr),
+                             name="p3dx-emulator-controls", daemon=True).start()
         while not stop.wait(0.5):
             if handle.error is not None:
                 print(f"p3dx-emulator: transport failed: {handle.error}", file=sys.stderr)

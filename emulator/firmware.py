@@ -158,6 +158,15 @@ class Firmware:
         elif s.mode is Mode.EMERGENCY or not self.fixed:
             self.emergency_end()
 
+    def motors_button(self, now_ms: int) -> None:
+        """The motors button's press (EXTI on its falling edge only): toggles the motors,
+        unless within 200 ms of the last press taken (`> FMW_DEBOUNCE_DELAY`)."""
+        s = self.state
+        if (now_ms - s.motors_button_last_ms) % U32 <= DEBOUNCE_MS:
+            return
+        s.motors_button_last_ms = now_ms
+        self.toggle_motors()
+
     def toggle_motors(self) -> None:
         """The motors button, in any mode: both running → stop them, else start them."""
         if all(motor.enabled for motor in self.hw.motors):

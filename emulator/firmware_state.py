@@ -54,3 +54,5 @@ class FirmwareState:
     button_pressed_ms: int = 0
     button_last_edge_ms: int = 0
     """The user button's debounce: edges within 200 ms of the last accepted one are ignored."""
+    motors_button_last_ms: int = 0
+    """The motors button's debounce: a press within 200 ms of the last accepted one is ignored."""

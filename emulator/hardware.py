@@ -153,21 +153,33 @@ class Buzzer:
         self.on = on
 
 
+ANSWER_LATENCY_NS = 10_000
+"""From a window's last byte to its answer's first bit: the DMA interrupt, two CRC runs and
+the handler, a few microseconds at 96 MHz. An estimate: any value between 0 and one byte
+time (86.8 µs) gives the same line discipline; it only has to be more than nothing, so that
+the last byte of a frame sent back to back with the previous one still arrives before that
+one's answer is out (and is lost with the rest of its frame, as on the board)."""
+
+
 class MessageExchange:
     """UART3 with DMA: blind 41-byte receive windows, no marker, answers sent blocking.
 
     The answer goes out inside the receive-complete interrupt (one frame time on the
-    line) and the receive is re-armed only after it. Meanwhile the UART holds one byte,
-    which then starts the next window; a second byte overruns (it and the held one are
-    lost, and the re-arm reports `Error_UART_Overrun`). Times are integer nanoseconds.
+    line, after `ANSWER_LATENCY_NS`) and the receive is re-armed only after it. Meanwhile
+    the UART holds one byte, which then starts the next window; a second byte overruns
+    (everything that arrived meanwhile is lost, the held byte too, and the re-arm reports
+    `Error_UART_Overrun`). Times are integer nanoseconds.
     """
 
     def __init__(self, baud: int | None) -> None:
         self._window = bytearray()
         self.frame_ns = 0
+        self.latency_ns = 0
         self.set_baud(baud)
         self.busy_until_ns = 0
         """When the answer being sent is out; until then the receive is not armed."""
+        self.busy_since_ns = 0
+        """When the interrupt that sends it began (the CPU is inside it until busy_until)."""
         self.transmitting = False
         """An answer went out and the receive is not re-armed yet."""
         self.held: int | None = None
@@ -177,6 +189,7 @@ class MessageExchange:
     def set_baud(self, baud: int | None) -> None:
         """The line rate: an answer takes 41 × 10 / baud s (None: no time at all)."""
         self.frame_ns = round(FRAME_SIZE * 10 * 1_000_000_000 / baud) if baud else 0
+        self.latency_ns = ANSWER_LATENCY_NS if baud else 0
 
     @property
     def pending(self) -> int:
@@ -223,9 +236,33 @@ class MessageExchange:
 
     def transmit(self, message: Message, now_ns: int) -> bytes:
         """The frame to send, always with a real CRC; the line is busy for one frame time."""
-        self.busy_until_ns = max(now_ns, self.busy_until_ns) + self.frame_ns
+        if not self.transmitting:
+            self.busy_since_ns = now_ns
+        self.busy_until_ns = max(now_ns, self.busy_until_ns) + self.latency_ns + self.frame_ns
         self.transmitting = True
         return encode(message, crc=True)
+
+
+class SysTick:
+    """The HAL's millisecond tick (`HAL_GetTick`), counted by the SysTick interrupt.
+
+    SysTick cannot preempt the priority-0 interrupt that sends an answer, so the ticks due
+    while the board answers merge into one: each answer costs the HAL clock its ticks but
+    one (about 2.56 ms per answer at 115200 baud).
+    """
+
+    def __init__(self) -> None:
+        self.lost_ms = 0
+
+    def stall(self, since_ns: int, until_ns: int) -> None:
+        """The CPU was inside a priority-0 interrupt from since_ns to until_ns (since boot)."""
+        due = until_ns // 1_000_000 - since_ns // 1_000_000
+        if due > 1:
+            self.lost_ms += due - 1
+
+    def ms(self, ns: int) -> int:
+        """HAL_GetTick() at ns since boot (outside a stall)."""
+        return ns // 1_000_000 - self.lost_ms
 
 
 class EmergencyTimer:
@@ -256,3 +293,4 @@ class Hardware:
         self.buzzer = Buzzer()
         self.uart = MessageExchange(baud)
         self.watchdog = EmergencyTimer(watchdog_ms)
+        self.systick = SysTick()

@@ -13,9 +13,11 @@ import threading
 import time
 from collections.abc import Callable
 from types import TracebackType
+from typing import Any
 
 from protocol import FRAME_SIZE
 
+from . import controls
 from .board import Emulator
 from .endpoints import Endpoint, PtyEndpoint, TcpEndpoint
 
@@ -124,6 +126,27 @@ class EmulatorHandle:
         from 0; the robot stays where it is and the port stays open. Thread-safe; this is
         what the server's demo mode calls (its `app.state.emulator` is this handle)."""
         self._call(self._do_power_cycle)
+
+    def control(self, action: controls.BoardAction) -> dict[str, Any] | None:
+        """Do a board action now (a button edge, a UART error, the battery, a dump) on the
+        transport thread; thread-safe. The board's state for "dump"; ValueError if the board
+        refuses it (nothing changed)."""
+        outcome: list[Any] = []
+
+        def run() -> None:
+            self._pump(time.monotonic())
+            try:
+                with self.lock:
+                    outcome.append(controls.apply(action, self.emulator))
+            except ValueError as exc:
+                outcome.append(exc)
+
+        self._call(run)
+        if not outcome:
+            raise RuntimeError("the emulator thread did not answer")
+        if isinstance(outcome[0], ValueError):
+            raise outcome[0]
+        return outcome[0]
 
     def close(self) -> None:
         """Stop the thread and close the port; idempotent."""
@@ -269,7 +292,8 @@ class EmulatorHandle:
         if not self._byte_s:
             self._endpoint.write(data)
             return
-        self._tx_free = max(self._tx_free, produced) + self._byte_s * len(data)
+        latency = self.emulator.hardware.uart.latency_ns / 1e9  # the handler, before bit one
+        self._tx_free = max(self._tx_free, produced + latency) + self._byte_s * len(data)
         self._tx.append((self._tx_free, data))
 
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import selectors
 import shutil
 import signal
 import socket
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -15,7 +17,15 @@ import pytest
 import serial
 
 from emulator.cli import build_parser, config_from_args
-from protocol import FRAME_SIZE, ModeChangeRun, Result, encode
+from protocol import (
+    FRAME_SIZE,
+    MessageType,
+    ModeChangeRun,
+    Result,
+    RunGetStatus,
+    RunSetVelocity,
+    encode,
+)
 
 from .conftest import answer
 
@@ -34,7 +44,8 @@ class Running:
 
     def __init__(self, args: list[str]) -> None:
         self.process = subprocess.Popen(
-            [*command(), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+            [*command(), *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True
         )
         assert self.process.stdout is not None
         with selectors.DefaultSelector() as selector:
@@ -58,7 +69,7 @@ def start() -> Iterator[list[Running]]:
         if running.process.poll() is None:
             running.process.kill()
         running.process.wait(timeout=STARTUP_S)
-        for stream in (running.process.stdout, running.process.stderr):
+        for stream in (running.process.stdin, running.process.stdout, running.process.stderr):
             if stream is not None:
                 stream.close()
 
@@ -112,3 +123,121 @@ def test_flags_and_profile_set_the_physical_robot(tmp_path: Path) -> None:
 
 def test_the_console_script_is_installed() -> None:
     assert shutil.which("p3dx-emulator", path=str(Path(sys.executable).parent))
+
+
+def recv_frame(client: socket.socket) -> bytes:
+    """Exactly one frame from the socket."""
+    got = b""
+    while len(got) < FRAME_SIZE:
+        chunk = client.recv(FRAME_SIZE - len(got))
+        assert chunk, "connection closed"
+        got += chunk
+    return got
+
+
+def tcp_port(running: Running) -> int:
+    """The port of a --tcp 127.0.0.1:0 emulator, from its ready line."""
+    prefix = "p3dx-emulator: listening on socket://127.0.0.1:"
+    assert running.ready.startswith(prefix), running.ready
+    return int(running.ready.removeprefix(prefix))
+
+
+def test_with_no_option_but_tcp_it_is_the_paced_overrunning_stalling_board(
+    start: list[Running],
+) -> None:
+    """Over a real socket: two frames back to back lose the second (then the next is fine),
+    an exchange takes two frame times at least, and the HAL clock (delta_millis) loses
+    2 or 3 ms to every answer, the control loop with it."""
+    running = Running(["--tcp", "127.0.0.1:0"])
+    start.append(running)
+    with socket.create_connection(("127.0.0.1", tcp_port(running)), timeout=STARTUP_S) as client:
+        client.sendall(encode(ModeChangeRun()))
+        assert answer(recv_frame(client)).result == Result.Ok
+        client.sendall(encode(RunGetStatus()) + encode(RunSetVelocity(0.0, 0.0)))
+        first, second = answer(recv_frame(client)), answer(recv_frame(client))
+        assert (first.type, first.result) == (MessageType.Response, Result.Ok)
+        assert (second.type, second.result) == (MessageType.None_, Result.Error_UART_Overrun)
+        deltas, stamps = [], []
+        for _ in range(60):
+            client.sendall(encode(RunGetStatus()))
+            status = answer(recv_frame(client))
+            stamps.append(time.monotonic())
+            assert (status.type, status.result) == (MessageType.Response, Result.Ok)
+            deltas.append(status.delta_millis)
+    elapsed_ms = (stamps[-1] - stamps[0]) * 1000
+    assert elapsed_ms >= 59 * 2 * FRAME_SIZE * 10 / 115200 * 1000  # paced: 7.1 ms or more
+    assert sum(deltas[1:]) < elapsed_ms - 59  # ≥ 2 ms lost per answer, less stamp jitter
+    assert running.stop(signal.SIGTERM) == 0
+
+
+def test_help_documents_the_controls_and_the_missing_fault_pin() -> None:
+    result = subprocess.run([*command(), "--help"], capture_output=True, text=True,
+                            timeout=STARTUP_S)
+    assert result.returncode == 0
+    for text in ("--control", "user-press", "user-release", "motors-press", "motors-release",
+                 "uart-error pe|ne|fe|ore|rto", "battery VOLTS", "dump", "200 ms", ">= 2 s",
+                 "no interrupt", "fault pins", "--baud 0"):
+        assert text in result.stdout, text
+
+
+def stderr_line(running: Running, prefix: str) -> str:
+    """The next stderr line starting with prefix (others skipped), within STARTUP_S."""
+    stream = running.process.stderr
+    assert stream is not None
+    deadline = time.monotonic() + STARTUP_S
+    with selectors.DefaultSelector() as selector:
+        selector.register(stream, selectors.EVENT_READ)
+        while time.monotonic() < deadline:
+            if selector.select(max(0.0, deadline - time.monotonic())):
+                line = stream.readline()
+                assert line, "stderr closed"
+                if line.startswith(prefix):
+                    return line.strip()
+    raise AssertionError(f"no stderr line starting {prefix!r}")
+
+
+def dumped(running: Running) -> dict[str, object]:
+    """The state a dump printed."""
+    state = json.loads(stderr_line(running, "p3dx-emulator: state ").split(" ", 2)[2])
+    assert isinstance(state, dict)
+    return state
+
+
+def control(running: Running, line: str) -> None:
+    """One command on the emulator's stdin."""
+    assert running.process.stdin is not None
+    running.process.stdin.write(line + "\n")
+    running.process.stdin.flush()
+
+
+def test_control_reads_commands_on_stdin(start: list[Running]) -> None:
+    running = Running(["--tcp", "127.0.0.1:0", "--control"])
+    start.append(running)
+    with socket.create_connection(("127.0.0.1", tcp_port(running)), timeout=STARTUP_S) as client:
+        control(running, "battery 11.7")
+        assert stderr_line(running, "p3dx-emulator: control:") == (
+            "p3dx-emulator: control: ok battery 11.7")
+        control(running, "fault-pin")
+        assert "unknown command 'fault-pin'" in stderr_line(running, "p3dx-emulator: control:")
+        control(running, "uart-error fe")
+        frame = answer(recv_frame(client))
+        assert (frame.type, frame.result) == (MessageType.None_, Result.Error_UART_Frame)
+        stderr_line(running, "p3dx-emulator: control: ok uart-error fe")
+        control(running, "user-press")
+        stderr_line(running, "p3dx-emulator: control: ok user-press")
+        control(running, "dump")
+        assert dumped(running)["user_button"] == "down"
+        control(running, "user-release")
+        stderr_line(running, "p3dx-emulator: control: ok user-release")
+        control(running, "user-short")  # the board holds it 300 HAL ms: Emergency_Begin
+        stderr_line(running, "p3dx-emulator: control: ok user-short")
+        state: dict[str, object] = {}
+        deadline = time.monotonic() + STARTUP_S
+        while state.get("user_button") != "up" and time.monotonic() < deadline:
+            control(running, "dump")
+            state = dumped(running)
+        assert state["mode"] == "emergency" and state["previous_mode"] == "config"
+        assert state["battery_volts"] == pytest.approx(11.7, abs=0.01)
+        client.sendall(encode(ModeChangeRun()))
+        assert answer(recv_frame(client)).result == Result.Error_Command_NotAvailable
+    assert running.stop(signal.SIGINT) == 0

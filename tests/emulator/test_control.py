@@ -109,16 +109,22 @@ def test_wheel_speed_is_distance_over_whole_elapsed_milliseconds() -> None:
 
 
 def test_status_millis_count_since_previous_status_and_first_from_reset() -> None:
-    """delta_millis is HAL ms between statuses; the first after power-up counts from reset (6)."""
+    """delta_millis is HAL ms between statuses; the first after power-up counts from reset (6).
+    The HAL clock stops while the board answers (one tick at the end for all it missed)."""
     emulator = Emulator()
     emulator.advance(5.0)
     send(emulator, ModeChangeRun())
     emulator.advance(1.2)
     first = send(emulator, RunGetStatus())
     assert first.delta_millis == pytest.approx(6200, abs=10)  # from reset, not from Run
+    read_at = emulator.hal_ms  # the status read the clock before its answer went out
     statuses = drive(emulator, 1.0)
-    assert statuses[0].delta_millis in (103, 104)  # 100 ms after the previous answer was out
-    assert all(s.delta_millis in (99, 100, 101) for s in statuses[1:])
+    # 100 ms after the previous answer was out, 3.57 ms after that answer began: its
+    # 3 or 4 SysTick interrupts ran as one
+    assert statuses[0].delta_millis in (100, 101)
+    assert read_at - (first.delta_millis + 0) <= 6200 + 10
+    assert all(s.delta_millis in (97, 98, 99) for s in statuses[1:])
+    assert emulator.hal_ms < emulator.uptime * 1000 - 20
 
 
 def test_first_delta_millis_survives_mode_changes_and_wraps_at_16_bits() -> None:
@@ -127,7 +133,8 @@ def test_first_delta_millis_survives_mode_changes_and_wraps_at_16_bits() -> None
     send(emulator, ModeChangeRun())
     send(emulator, EmergencyBegin())
     send(emulator, EmergencyEnd())
-    hal_ms = round(emulator.uptime * 1000, 6) // 1
+    hal_ms = emulator.hal_ms
+    assert hal_ms < round(emulator.uptime * 1000)  # three answers cost it a few ms
     assert send(emulator, RunGetStatus()).delta_millis == hal_ms % 65536
 
 
@@ -209,10 +216,11 @@ def test_orientation_sign_left_turn_gives_negative_orientation_y() -> None:
 
 def test_turns_below_7_rad_per_s_never_rotate_the_boards_heading() -> None:
     """|θ_step| < 0.005 rad per tick is a translation: at 1465 Hz that is any turn slower
-    than about 7.3 rad/s (3 rad/s is 0.002 rad per tick), firmware.md item 3."""
+    than about 7.3 rad/s (3 rad/s is 0.002 rad per tick), firmware.md item 3, as long as
+    no answer stalls the loop (see test_stall for the merged tick after an answer)."""
     emulator = drive_config()
     send(emulator, RunSetVelocity(0.0, 3.0))
-    drive(emulator, 1.0)
+    emulator.advance(1.0)  # no request meanwhile: every tick on time
     assert emulator.ground_truth.theta > 0.4 or emulator.ground_truth.theta < -0.4
     assert emulator.odometry.theta == 0.0
 

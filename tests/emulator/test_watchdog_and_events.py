@@ -191,6 +191,7 @@ def test_fixed_firmware_long_press_outside_emergency_does_nothing() -> None:
 def test_motors_button_toggles_the_drivers() -> None:
     emulator = drive_config()
     send(emulator, RunSetVelocity(0.3, 0.0))
+    emulator.advance(0.3)  # its debounce counts from 0: the first 200 ms after reset are dead
     emulator.press_motors_button()
     emulator.advance(0.5)
     assert emulator.duty == (0, 0)
@@ -247,7 +248,11 @@ def test_uart_error_stops_the_motors_for_one_control_tick_only() -> None:
     before = emulator.duty
     emulator.trigger_uart_error(Result.Error_UART_Frame)
     assert emulator.duty == (0, 0)
-    emulator.advance(1 / emulator.config.control_hz)
+    emulator.advance(emulator.line_free_at - emulator.now - 1e-6)  # its type-0 frame stalls
+    assert emulator.duty == (0, 0)  # the loop: no tick while it goes out
+    emulator.advance(1e-6)  # the merged tick (it reads a speed too high: see test_stall)
+    assert emulator.duty != (0, 0)
+    emulator.advance(1 / emulator.config.control_hz)  # and the next one drives on
     assert emulator.duty[0] > 0 and emulator.duty[1] > 0
     assert abs(emulator.duty[0] - before[0]) < 1500
     emulator.advance(1.0)
