@@ -19,7 +19,7 @@ from typing import Any
 
 import httpx
 
-from p3dx_web.profile import DEMO_PROFILE_PATH
+from p3dx_web.control.profile import DEMO_PROFILE_PATH
 
 from .common import Row
 from .rig import DemoProcess, back_to_run, enter_run

@@ -27,8 +27,8 @@ from websockets.sync.client import ClientConnection, connect
 
 from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
 from emulator.transport import serve_pty
-from p3dx_web.settings import Settings
-from p3dx_web.wire import FramedPort
+from p3dx_web.core.settings import Settings
+from p3dx_web.link.wire import FramedPort
 from protocol import FRAME_SIZE, MessageType, ProtocolError, decode
 
 from .common import Row, percentile

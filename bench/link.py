@@ -15,9 +15,9 @@ import serial
 
 from emulator import Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty
-from p3dx_web.link import LinkTimeout, RobotLink
-from p3dx_web.mode import RobotMode
-from p3dx_web.settings import Settings
+from p3dx_web.core.settings import Settings
+from p3dx_web.link.robot_link import LinkTimeout, RobotLink
+from p3dx_web.safety.mode import RobotMode
 from protocol import FRAME_SIZE, ModeChangeRun, RunGetStatus, encode
 
 from .common import Row

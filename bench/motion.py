@@ -19,10 +19,10 @@ from typing import Any
 
 import httpx
 
-from p3dx_web.motion import Pose
-from p3dx_web.pursuit import FollowPath
-from p3dx_web.routers.motion import server_limits
-from p3dx_web.settings import Settings
+from p3dx_web.motion.runner import server_limits
+from p3dx_web.core.settings import Settings
+from p3dx_web.core.types import Pose
+from p3dx_web.motion.pursuit import FollowPath
 
 from .common import Row
 from .rig import ROOT, DemoProcess, back_to_run, enter_run

@@ -17,8 +17,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig, load_profile
-from p3dx_web.odometry import repeats_counts
-from p3dx_web.reckoner import DeadReckoner, Geometry, wrap_angle
+from p3dx_web.odometry.host import repeats_counts
+from p3dx_web.odometry.reckoner import DeadReckoner, Geometry, wrap_angle
 from protocol import ModeChangeRun, Response, RunSetVelocity, decode, encode
 
 from .common import Row, per_call

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from emulator.transport import serve_pty
-from p3dx_web import link as link_module
+from p3dx_web.link import robot_link as link_module
 
 from .link import BAUD, _board, bare_loop_rate, link_poll_rate
 

@@ -28,7 +28,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from p3dx_web import events
+from p3dx_web.core import events
 from p3dx_web.ros2.environment import node_environment
 
 from .common import Row, percentile

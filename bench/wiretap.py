@@ -27,7 +27,9 @@ FLUSH_PERIOD = 0.01
 
 def install(path: Path) -> threading.Event:
     """Wrap the link's writes, teleop receipts and e-stop calls; return the writer's stop flag."""
-    from p3dx_web import robot, wire, ws
+    from p3dx_web.api import ws
+    from p3dx_web.control import controller as robot
+    from p3dx_web.link import wire
 
     records: list[str] = []
     stop = threading.Event()

@@ -2,6 +2,6 @@
 
 import sys
 
-from .cli import main
+from p3dx_web.cli import main
 
 sys.exit(main())

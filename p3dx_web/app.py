@@ -17,26 +17,10 @@ from fastapi.responses import JSONResponse
 from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 
-from protocol import DEFAULT_ROBOT
-
-from . import __version__
-from .access import AccessMiddleware, AccessPolicy
-from .addresses import PortInUse
-from .calibration.wiring import make_calibration
-from .deps import EXCEPTION_HANDLERS
-from .docs import API_DESCRIPTION, TAGS, install_docs
-from .link import RobotLink
-from .motion_runner import MotionRunner
-from .odometry import HostOdometry, TruthFrame, repeats_counts
-from .profile import (
-    DEMO_PROFILE_PATH,
-    check_demo_profile,
-    load_emulator_values,
-    load_error_model,
-    load_requests,
-)
-from .robot import RobotController
-from .routers import (
+from p3dx_web import __version__
+from p3dx_web.api.deps import EXCEPTION_HANDLERS
+from p3dx_web.api.docs import API_DESCRIPTION, TAGS, install_docs
+from p3dx_web.api.routers import (
     calibration,
     config,
     control,
@@ -47,10 +31,25 @@ from .routers import (
     replay,
     state,
 )
-from .scene_listener import SceneListener
-from .settings import Settings
-from .ws import OdometryFanout, TeleopHub
-from .ws import router as ws_router
+from p3dx_web.api.ws import OdometryFanout, TeleopHub
+from p3dx_web.api.ws import router as ws_router
+from p3dx_web.calibration.wiring import make_calibration
+from p3dx_web.control.controller import RobotController
+from p3dx_web.control.profile import (
+    DEMO_PROFILE_PATH,
+    check_demo_profile,
+    load_emulator_values,
+    load_error_model,
+    load_requests,
+)
+from p3dx_web.core.access import AccessMiddleware, AccessPolicy
+from p3dx_web.core.addresses import PortInUse
+from p3dx_web.core.settings import Settings
+from p3dx_web.link.robot_link import RobotLink
+from p3dx_web.motion.runner import MotionRunner
+from p3dx_web.odometry.host import HostOdometry, TruthFrame, repeats_counts
+from p3dx_web.scene.listener import SceneListener
+from protocol import DEFAULT_ROBOT
 
 log = logging.getLogger(__name__)
 DEMO_SWITCH_INTERVAL = 0.0005
@@ -77,7 +76,7 @@ def install_access(app: FastAPI, settings: Settings) -> None:
     """
     policy = AccessPolicy.build(settings.token, settings.private, settings.allow_origin)
     if settings.replay is not None:  # inside the access check: 409 only for allowed callers
-        from .routers.replay import ReplayGuard
+        from p3dx_web.api.routers.replay import ReplayGuard
 
         app.add_middleware(ReplayGuard)
     app.add_middleware(AccessMiddleware, policy=policy)
@@ -207,7 +206,7 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
 async def _start_ros2(settings: Settings, controller: RobotController,
                       stack: contextlib.AsyncExitStack) -> Any:
     """The ROS 2 node `p3dx` in its own process, fed by the bus (`ros2/bridge.py`)."""
-    from .ros2.bridge import Ros2Bridge  # the server side: imports nothing from ROS
+    from p3dx_web.ros2.bridge import Ros2Bridge  # the server side: imports nothing from ROS
 
     bridge = Ros2Bridge(controller, settings)
     await bridge.start()
@@ -220,7 +219,7 @@ async def _start_replay(app: FastAPI, settings: Settings,
                         stack: contextlib.AsyncExitStack) -> None:
     """A recording instead of a robot: a link never started, the player as its observer's
     source, the same outputs (WS, scene) as live."""
-    from .recording.replay import Player
+    from p3dx_web.recording.replay import Player
 
     assert settings.replay is not None
     link = RobotLink(f"replay:{settings.replay.name}", poll_hz=settings.poll_hz)
@@ -251,7 +250,7 @@ async def _start_recording(app: FastAPI, settings: Settings, controller: RobotCo
     link, so the shutdown's zero is in the file."""
     app.state.recording = None
     try:
-        from .recording.service import install
+        from p3dx_web.recording.service import install
     except ImportError:
         if settings.record:
             raise RuntimeError("recording needs the record extra: "
@@ -271,8 +270,8 @@ async def _start_foxglove(app: FastAPI, settings: Settings, controller: RobotCon
         log.warning("Foxglove live needs the record extra (pip install 'p3dx-web[record]'); "
                     "not serving it")
         return
-    from .addresses import PortInUse
-    from .foxglove.endpoint import start_foxglove
+    from p3dx_web.core.addresses import PortInUse
+    from p3dx_web.foxglove.endpoint import start_foxglove
 
     try:
         await start_foxglove(app, settings, controller, stack)
@@ -310,9 +309,9 @@ async def _start_viser(app: FastAPI, settings: Settings, controller: RobotContro
     shown_host = "[::]" if settings.host == "::" else settings.host
     app.state.viser_url = f"http://{shown_host}:{server.get_port()}/"
     try:
-        from .scene import RobotScene
+        from p3dx_web.scene.viser_scene import RobotScene
     except ImportError:
-        log.warning("p3dx_web.scene is not there: the 3D scene shows no robot")
+        log.warning("p3dx_web.scene.viser_scene is not there: the 3D scene shows no robot")
         return
     scene: Any = RobotScene(server, show_truth=settings.demo)
     listener = SceneListener(scene, app.state.emulator, app.state.truth_frame)

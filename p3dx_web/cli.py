@@ -13,15 +13,20 @@ from typing import Any
 import uvicorn
 from pydantic import ValidationError
 
-from .access import generate_token, is_loopback_host
-from .addresses import PortInUse, check_port_free, reachable_hosts
-from .app import create_app
-from .logs import configure_logging
-from .profile import ProfileError, check_demo_profile, load_error_model, load_requests
-from .ros2.environment import INSTALL_HINT as ROS2_HINT
-from .ros2.environment import available as ros2_available
-from .serving import bound_port, uvicorn_config
-from .settings import Settings
+from p3dx_web.app import create_app
+from p3dx_web.control.profile import (
+    ProfileError,
+    check_demo_profile,
+    load_error_model,
+    load_requests,
+)
+from p3dx_web.core.access import generate_token, is_loopback_host
+from p3dx_web.core.addresses import PortInUse, check_port_free, reachable_hosts
+from p3dx_web.core.logs import configure_logging
+from p3dx_web.core.settings import Settings
+from p3dx_web.ros2.environment import INSTALL_HINT as ROS2_HINT
+from p3dx_web.ros2.environment import available as ros2_available
+from p3dx_web.serving import bound_port, uvicorn_config
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -174,7 +179,7 @@ def _recording_problem(settings: Settings) -> str | None:
     if not (settings.record or settings.replay is not None):
         return None
     try:
-        from .recording.replay import ReplayError, check
+        from p3dx_web.recording.replay import ReplayError, check
     except ImportError:
         return "recording and replay need the record extra: pip install 'p3dx-web[record]'"
     if settings.replay is not None:

@@ -11,14 +11,9 @@ from typing import Any
 import uvicorn
 from fastapi import FastAPI
 
-from .app import create_app
-from .settings import Settings
-
-WS_MAX_MESSAGE = 64 * 1024
-"""bytes: the largest WebSocket message accepted (teleop messages are ~40 bytes)."""
-WS_PING_INTERVAL = 5.0
-WS_PING_TIMEOUT = 5.0
-"""s: a WebSocket peer that answers no ping within this is dropped (uvicorn's default: 20 s)."""
+from p3dx_web.app import create_app
+from p3dx_web.core.settings import Settings
+from p3dx_web.core.websocket import WS_MAX_MESSAGE, WS_PING_INTERVAL, WS_PING_TIMEOUT
 
 
 def uvicorn_config(app: FastAPI, settings: Settings, **overrides: Any) -> uvicorn.Config:

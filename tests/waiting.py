@@ -29,7 +29,7 @@ class OdometryCollector:
     """A test-side bus listener: every odometry message the server published, in order."""
 
     def __init__(self) -> None:
-        from p3dx_web import events
+        from p3dx_web.core import events
 
         self.accepts: tuple[type[events.Event], ...] = (events.Odometry,)
         self.messages: list[dict[str, Any]] = []

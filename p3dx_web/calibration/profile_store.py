@@ -13,11 +13,10 @@ import os
 import re
 from pathlib import Path
 
+from p3dx_web.control.profile import load_requests
+from p3dx_web.core.schemas import LedConfig, PidConfig, RobotConfig
+from p3dx_web.safety.followups import Followups
 from protocol import ConfigLed, ConfigPid, ConfigRobot, Request
-
-from ..followups import Followups
-from ..profile import load_requests
-from ..schemas import LedConfig, PidConfig, RobotConfig
 
 ROBOT_FIELDS = tuple(RobotConfig.model_fields)
 

@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
 
-from ..motion import Limits, Motion
-from ..moves import Drive, GoTo
-from ..odometry import Pose
+from p3dx_web.core.types import Pose
+from p3dx_web.motion.base import Limits, Motion
+from p3dx_web.motion.moves import Drive, GoTo
 
 TruthSource = Callable[[], Pose | None]
 """The demo's ground truth (the emulator's world frame), or None when there is none."""

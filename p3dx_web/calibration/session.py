@@ -17,17 +17,16 @@ from dataclasses import asdict
 from enum import StrEnum
 from typing import Any
 
+from p3dx_web.calibration import umbmark
+from p3dx_web.calibration.profile_store import ProfileStore
+from p3dx_web.calibration.runs import Run, RunState, TruthSource, square_legs, straight_leg
+from p3dx_web.calibration.wheel_check import WheelCheck, check
+from p3dx_web.control.controller import CommandRefused, RobotController
+from p3dx_web.core.types import Pose
+from p3dx_web.motion.base import Limits, Motion
+from p3dx_web.motion.runner import MotionRunner
+from p3dx_web.odometry.reckoner import Geometry
 from protocol import ConfigRobot
-
-from ..motion import Limits, Motion
-from ..motion_runner import MotionRunner
-from ..odometry import Pose
-from ..reckoner import Geometry
-from ..robot import CommandRefused, RobotController
-from . import umbmark
-from .profile_store import ProfileStore
-from .runs import Run, RunState, TruthSource, square_legs, straight_leg
-from .wheel_check import WheelCheck, check
 
 log = logging.getLogger(__name__)
 SQUARE_LINEAR, SQUARE_ANGULAR = 0.4, 1.0

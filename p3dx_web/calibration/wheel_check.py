@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..reckoner import Geometry
+from p3dx_web.odometry.reckoner import Geometry
 
 MODE_FACTORS = (0.5, 2.0)
 """The encoder-mode mismatches of the real board: ×2 counted where ×4 was set, and back."""

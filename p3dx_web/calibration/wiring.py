@@ -4,14 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..motion_runner import MotionRunner
-from ..odometry import Pose
-from ..robot import RobotController
-from ..routers.motion import server_limits
-from ..settings import Settings
-from .profile_store import ProfileStore
-from .runs import TruthSource
-from .session import Calibration
+from p3dx_web.calibration.profile_store import ProfileStore
+from p3dx_web.calibration.runs import TruthSource
+from p3dx_web.calibration.session import Calibration
+from p3dx_web.control.controller import RobotController
+from p3dx_web.core.settings import Settings
+from p3dx_web.core.types import Pose
+from p3dx_web.motion.runner import MotionRunner, server_limits
 
 
 def demo_truth(handle: Any) -> TruthSource:

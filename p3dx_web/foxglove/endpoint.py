@@ -5,12 +5,12 @@ from __future__ import annotations
 import contextlib
 from typing import Any
 
-from ..access import AccessPolicy
-from ..robot import RobotController
-from ..serving import WS_MAX_MESSAGE, WS_PING_INTERVAL, WS_PING_TIMEOUT
-from ..settings import Settings
-from .hub import FoxgloveHub
-from .server import FoxgloveServer, bind, foxglove_app
+from p3dx_web.control.controller import RobotController
+from p3dx_web.core.access import AccessPolicy
+from p3dx_web.core.settings import Settings
+from p3dx_web.core.websocket import WS_MAX_MESSAGE, WS_PING_INTERVAL, WS_PING_TIMEOUT
+from p3dx_web.foxglove.hub import FoxgloveHub
+from p3dx_web.foxglove.server import FoxgloveServer, bind, foxglove_app
 
 
 async def start_foxglove(app: Any, settings: Settings, controller: RobotController,

@@ -14,8 +14,10 @@ import time
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
-from .. import events
-from ..recording.channels import (
+from p3dx_web.core import events
+from p3dx_web.foxglove import wsproto
+from p3dx_web.foxglove.robot_model import ROBOT, robot_model, robot_spec
+from p3dx_web.recording.channels import (
     ORIGIN,
     RECORDED_EVENTS,
     WIRE,
@@ -25,12 +27,10 @@ from ..recording.channels import (
     records_of,
     truth_record,
 )
-from . import wsproto
-from .robot_model import ROBOT, robot_model, robot_spec
 
 if TYPE_CHECKING:
-    from ..robot import RobotController
-    from .session import FoxgloveSession
+    from p3dx_web.control.controller import RobotController
+    from p3dx_web.foxglove.session import FoxgloveSession
 
 COUNTERS_PERIOD = 1.0
 MODEL_PERIOD = 2.0

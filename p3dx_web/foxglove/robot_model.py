@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from foxglove import messages as fox
 
-from ..recording.channels import ChannelSpec
+from p3dx_web.recording.channels import ChannelSpec
 
 ROBOT = "/robot"
 BODY = (0.455, 0.381, 0.237)

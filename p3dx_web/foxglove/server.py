@@ -18,12 +18,12 @@ from starlette.applications import Starlette
 from starlette.routing import WebSocketRoute
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
-from .. import __version__
-from ..access import AccessMiddleware, AccessPolicy, presented_token
-from ..addresses import PortInUse
-from . import services, wsproto
-from .hub import FoxgloveHub
-from .session import FoxgloveSession
+from p3dx_web import __version__
+from p3dx_web.core.access import AccessMiddleware, AccessPolicy, presented_token
+from p3dx_web.core.addresses import PortInUse
+from p3dx_web.foxglove import services, wsproto
+from p3dx_web.foxglove.hub import FoxgloveHub
+from p3dx_web.foxglove.session import FoxgloveSession
 
 SEND_TIMEOUT = 5.0
 """s a send may stay blocked (the client stopped reading) before the client is dropped."""

@@ -14,17 +14,16 @@ from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
+from p3dx_web.control import actions
+from p3dx_web.control.controller import CommandRefused
+from p3dx_web.core.schemas import LedConfig, PidConfig, RobotConfig
+from p3dx_web.foxglove import wsproto
+from p3dx_web.link.robot_link import LinkError
 from protocol import Response, Result, result_name
 
-from .. import actions
-from ..link import LinkError
-from ..robot import CommandRefused
-from ..schemas import LedConfig, PidConfig, RobotConfig
-from . import wsproto
-
 if TYPE_CHECKING:
-    from ..robot import RobotController
-    from .session import FoxgloveSession
+    from p3dx_web.control.controller import RobotController
+    from p3dx_web.foxglove.session import FoxgloveSession
 
 NO_CONTROL = ("control from Foxglove is off for this connection: start the server with "
               "--foxglove-control, connect from an allowed origin, and give the token if one "

@@ -16,13 +16,13 @@ import time
 from collections import deque
 from typing import TYPE_CHECKING, Any
 
-from ..command import FOXGLOVE
-from ..link import LinkClosed
-from ..robot import CommandRefused, consume
-from . import services, wsproto
+from p3dx_web.control.arbiter import FOXGLOVE
+from p3dx_web.control.controller import CommandRefused, consume
+from p3dx_web.foxglove import services, wsproto
+from p3dx_web.link.robot_link import LinkClosed
 
 if TYPE_CHECKING:
-    from .hub import FoxgloveHub
+    from p3dx_web.foxglove.hub import FoxgloveHub
 
 OUTBOX_SIZE = 1024
 """Messages waiting for a slow client; data beyond it is dropped (oldest first)."""

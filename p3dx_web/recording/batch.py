@@ -12,11 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
+from p3dx_web.recording.channels import WIRE
+from p3dx_web.recording.files import read_until_cut
 from protocol import FRAME_SIZE
 from protocol.batch import decode_responses
-
-from .channels import WIRE
-from .files import read_until_cut
 
 
 def wire_columns(path: str | Path, direction: str = "rx") -> tuple[np.ndarray, np.ndarray]:

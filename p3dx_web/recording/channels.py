@@ -14,9 +14,7 @@ from typing import Any
 
 from foxglove import messages as fox
 
-from protocol import result_name
-
-from ..events import (
+from p3dx_web.core.events import (
     CommandSent,
     ConfigAccepted,
     EstopChanged,
@@ -28,6 +26,7 @@ from ..events import (
     OdometryOrigin,
     WireFrame,
 )
+from protocol import result_name
 
 WIRE, ODOMETRY, POSE, TF, COMMAND, LOG = "/wire", "/odometry", "/pose", "/tf", "/command", "/log"
 COUNTERS, CONFIG, TRUTH, EXCHANGE = "/link/counters", "/config", "/truth", "/exchange"

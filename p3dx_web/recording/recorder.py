@@ -15,8 +15,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from .channels import RECORDED_EVENTS, counters_record, records_of, truth_record
-from .writer import RotatingWriter
+from p3dx_web.recording.channels import RECORDED_EVENTS, counters_record, records_of, truth_record
+from p3dx_web.recording.writer import RotatingWriter
 
 QUEUE_SIZE = 8192
 """events: ~30 s of a 50 Hz link's events before anything is dropped."""

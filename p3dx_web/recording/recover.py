@@ -14,7 +14,7 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType, Writer
 
-from .writer import CHUNK_SIZE, PROFILE
+from p3dx_web.recording.writer import CHUNK_SIZE, PROFILE
 
 
 def recover(source: Path, target: Path) -> int:

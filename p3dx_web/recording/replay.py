@@ -26,6 +26,12 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from pydantic import ValidationError
 
+from p3dx_web.control.controller import AcceptedConfig
+from p3dx_web.core.events import EventBus, OdometryOrigin
+from p3dx_web.core.schemas import LedConfig, PidConfig, RobotConfig
+from p3dx_web.odometry.host import HostOdometry
+from p3dx_web.recording.channels import COMMAND, CONFIG, EXCHANGE, ODOMETRY, ORIGIN, WIRE
+from p3dx_web.safety.mode import ModeTracker, RobotMode
 from protocol import (
     DEFAULT_ROBOT,
     FRAME_SIZE,
@@ -37,13 +43,6 @@ from protocol import (
     Result,
     decode,
 )
-
-from ..events import EventBus, OdometryOrigin
-from ..mode import ModeTracker, RobotMode
-from ..odometry import HostOdometry
-from ..robot import AcceptedConfig
-from ..schemas import LedConfig, PidConfig, RobotConfig
-from .channels import COMMAND, CONFIG, EXCHANGE, ODOMETRY, ORIGIN, WIRE
 
 log = logging.getLogger(__name__)
 

@@ -15,17 +15,17 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .. import __version__
-from ..events import Event
-from ..schemas import config_body
-from . import files
-from .channels import CONFIG, Record, json_bytes, origin_record
-from .recorder import Recorder, Truth
-from .writer import Opener, RotatingWriter, metadata_of
+from p3dx_web import __version__
+from p3dx_web.core.events import Event
+from p3dx_web.core.schemas import config_body
+from p3dx_web.recording import files
+from p3dx_web.recording.channels import CONFIG, Record, json_bytes, origin_record
+from p3dx_web.recording.recorder import Recorder, Truth
+from p3dx_web.recording.writer import Opener, RotatingWriter, metadata_of
 
 if TYPE_CHECKING:
-    from ..robot import RobotController
-    from ..settings import Settings
+    from p3dx_web.control.controller import RobotController
+    from p3dx_web.core.settings import Settings
 
 STOP_WAIT = 5.0
 """s the shutdown waits for the last file to be finished."""

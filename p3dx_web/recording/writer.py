@@ -15,8 +15,8 @@ from typing import IO, Any
 
 from mcap.writer import CompressionType, Writer
 
-from .channels import Record, channel_specs
-from .files import enforce_quota, file_name
+from p3dx_web.recording.channels import Record, channel_specs
+from p3dx_web.recording.files import enforce_quota, file_name
 
 CHUNK_SIZE = 16 * 1024
 """bytes of messages per chunk: a killed file loses at most the open one (< 1 s at 50 Hz)."""

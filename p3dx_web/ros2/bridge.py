@@ -28,16 +28,16 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from p3dx_web.control import actions
+from p3dx_web.control.arbiter import ROS2
+from p3dx_web.control.controller import CommandRefused, RobotController, consume
+from p3dx_web.core import events
+from p3dx_web.core.schemas import LedConfig, PidConfig, RobotConfig, config_body
+from p3dx_web.core.settings import Settings
+from p3dx_web.link.robot_link import LinkClosed, LinkTimeout
+from p3dx_web.ros2.environment import INSTALL_HINT, available, node_environment
+from p3dx_web.ros2.params import nest
 from protocol import Response, Result, result_name
-
-from .. import actions, events
-from ..command import ROS2
-from ..link import LinkClosed, LinkTimeout
-from ..robot import CommandRefused, RobotController, consume
-from ..schemas import LedConfig, PidConfig, RobotConfig, config_body
-from ..settings import Settings
-from .environment import INSTALL_HINT, available, node_environment
-from .params import nest
 
 log = logging.getLogger(__name__)
 SCHEMAS: dict[str, type[RobotConfig | PidConfig | LedConfig]] = {

@@ -28,7 +28,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
-from .params import flatten, split
+from p3dx_web.ros2.params import flatten, split
 
 CALL_TIMEOUT = 5.0
 """s a service or parameter set waits for the server's answer (a firmware answer is ~10 ms)."""

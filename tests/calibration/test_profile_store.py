@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from p3dx_web.calibration.profile_store import render, with_robot
-from p3dx_web.profile import DEMO_PROFILE_PATH, load_requests
+from p3dx_web.control.profile import DEMO_PROFILE_PATH, load_requests
 from protocol import ConfigRobot
 
 ROBOT = ConfigRobot(0.3465123, 0.61, 0.616, 38300, 76600)

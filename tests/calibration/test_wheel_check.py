@@ -7,7 +7,7 @@ import math
 import pytest
 
 from p3dx_web.calibration.wheel_check import arc_of, check
-from p3dx_web.reckoner import Geometry
+from p3dx_web.odometry.reckoner import Geometry
 
 C = 0.6126105674500097
 LINES = 19150

@@ -10,8 +10,9 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from p3dx_web.command import CommandArbiter, SourceSpec, Twist
-from p3dx_web.motion import Limits, Motion, MotionState, Pose
+from p3dx_web.control.arbiter import CommandArbiter, SourceSpec
+from p3dx_web.core.types import Pose, Twist
+from p3dx_web.motion.base import Limits, Motion, MotionState
 
 LIMITS = Limits(linear=0.75, angular=2.0, linear_accel=1.0, angular_accel=3.0)
 

@@ -9,18 +9,17 @@ from pathlib import Path
 
 import pytest
 
-from p3dx_web.command import ZERO
-from p3dx_web.motion import (
+from p3dx_web.core.types import ZERO, Pose
+from p3dx_web.motion.base import (
     NO_PROGRESS_TIMEOUT,
     Axis,
     Limits,
     MotionState,
-    Pose,
     angle_to,
     approach_speed,
 )
-from p3dx_web.moves import Drive, GoTo, Turn
-from p3dx_web.pursuit import FollowPath, Polyline
+from p3dx_web.motion.moves import Drive, GoTo, Turn
+from p3dx_web.motion.pursuit import FollowPath, Polyline
 from tests.motion.kinematics import LIMITS, Plant, simulate
 
 PLANTS = {
@@ -210,11 +209,11 @@ def test_an_ended_motion_commands_zero() -> None:
 
 
 def test_the_planners_are_pure() -> None:
-    """Standard library and the pure command module only: no I/O, no clock, no asyncio."""
+    """Standard library and the shared value types only: no I/O, no clock, no asyncio."""
     allowed = {"__future__", "math", "dataclasses", "enum", "typing", "collections.abc",
-               "itertools", "command", "motion"}
-    root = Path(__file__).resolve().parents[2] / "p3dx_web"
-    for name in ("motion.py", "moves.py", "pursuit.py"):
+               "itertools", "p3dx_web.core.types", "p3dx_web.motion.base"}
+    root = Path(__file__).resolve().parents[2] / "p3dx_web" / "motion"
+    for name in ("base.py", "moves.py", "pursuit.py"):
         tree = ast.parse((root / name).read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):

@@ -7,9 +7,9 @@ import math
 import pytest
 from pydantic import TypeAdapter, ValidationError
 
-from p3dx_web.motion import Pose
-from p3dx_web.motion_runner import HeadingUnwrapper, MotionRunner, pose_of
-from p3dx_web.schemas import MotionRequest
+from p3dx_web.core.schemas import MotionRequest
+from p3dx_web.core.types import Pose
+from p3dx_web.motion.runner import HeadingUnwrapper, MotionRunner, pose_of
 
 
 def message(x: float, y: float, theta: float, unwrapped: float | None = None) -> dict:

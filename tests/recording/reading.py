@@ -56,7 +56,7 @@ def replayed(path: Path, speed: float = 20.0) -> Iterator[tuple[TestClient, Odom
     """A server replaying path, played once from the start to the end; the odometry it sent
     on that play (the client stays open for more)."""
     from p3dx_web.app import create_app
-    from p3dx_web.settings import Settings
+    from p3dx_web.core.settings import Settings
 
     settings = Settings(replay=path, replay_speed=speed, viser=False)
     with TestClient(create_app(settings), base_url="http://127.0.0.1:8000") as client:

@@ -20,7 +20,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from emulator import Emulator, EmulatorConfig
 from emulator.transport import serve_pty
-from p3dx_web.events import Event, WireFrame
+from p3dx_web.core.events import Event, WireFrame
 from p3dx_web.recording.service import RecordingStopped
 from protocol import FRAME_SIZE, FrameReader, Response, decode
 from tests.recording.reading import as_on_the_wire, finished, read, recorded_json, replayed

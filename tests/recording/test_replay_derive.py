@@ -6,8 +6,8 @@ import pytest
 
 pytest.importorskip("mcap", reason="the record extra is not installed")
 
+from p3dx_web.link.wire import FILLER
 from p3dx_web.recording.replay import derive
-from p3dx_web.wire import FILLER
 from protocol import Response, Result, RunGetStatus, RunSetVelocity, encode
 
 STATUS = encode(RunGetStatus())

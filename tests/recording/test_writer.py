@@ -15,7 +15,7 @@ pytest.importorskip("mcap", reason="the record extra is not installed")
 
 from mcap.reader import make_reader
 
-from p3dx_web.events import CommandSent, ModeChanged, Odometry, WireFrame
+from p3dx_web.core.events import CommandSent, ModeChanged, Odometry, WireFrame
 from p3dx_web.recording import files
 from p3dx_web.recording.recorder import Recorder
 from p3dx_web.recording.writer import RotatingWriter

@@ -15,8 +15,8 @@ from typing import Any
 from fastapi.testclient import TestClient
 
 from emulator.transport import EmulatorHandle
-from p3dx_web import events
-from p3dx_web.robot import RobotController
+from p3dx_web.control.controller import RobotController
+from p3dx_web.core import events
 from protocol import MessageType, Request, Response, Result
 from tests.reliability.faults import ProducedFrames
 from tests.web.conftest import controller_of, wait_for

@@ -8,8 +8,8 @@ the exact order of what goes out when the board comes back.
 from __future__ import annotations
 
 from emulator.transport import EmulatorHandle
-from p3dx_web.followups import FOUND_IN_CONFIG
-from p3dx_web.profile import load_requests
+from p3dx_web.control.profile import load_requests
+from p3dx_web.safety.followups import FOUND_IN_CONFIG
 from protocol import MessageType, RunSetVelocity, encode
 from tests.reliability.scenarios import backoff_attempts_bound, to_run, truth_mode, unplug_replug
 from tests.web.conftest import (

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from serial.urlhandler.protocol_loop import Serial as LoopSerial
 
-from p3dx_web.wire import FramedPort, LinkStats
+from p3dx_web.link.wire import FramedPort, LinkStats
 from protocol import MessageType, Response, Result, RunGetStatus, crc_ok, encode
 from tests.protocol.protocol_strategies import responses
 

@@ -22,7 +22,7 @@ from fastapi.testclient import TestClient
 
 from emulator import Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty
-from p3dx_web.robot import RobotController
+from p3dx_web.control.controller import RobotController
 from tests.waiting import wait_for
 from tests.web.conftest import running_client, server_settings
 

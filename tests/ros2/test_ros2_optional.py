@@ -17,7 +17,7 @@ SERVER_WITHOUT_ROS = textwrap.dedent("""
     import sys
     from fastapi.testclient import TestClient
     from p3dx_web.app import create_app
-    from p3dx_web.settings import Settings
+    from p3dx_web.core.settings import Settings
     import p3dx_web.cli, p3dx_web.ros2.bridge, p3dx_web.ros2.environment  # server side only
     with TestClient(create_app(Settings(demo=True, viser=False, foxglove=False))) as client:
         assert client.get("/api/health").json()["status"] == "ok"

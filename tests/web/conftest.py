@@ -13,9 +13,9 @@ from fastapi.testclient import TestClient
 from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.app import create_app
-from p3dx_web.robot import RobotController
+from p3dx_web.control.controller import RobotController
+from p3dx_web.core.settings import Settings
 from p3dx_web.serving import serve_in_thread
-from p3dx_web.settings import Settings
 from protocol import MessageType
 from tests.waiting import wait_for
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from p3dx_web.access import AccessPolicy, is_loopback_host, presented_token, split_host
+from p3dx_web.core.access import AccessPolicy, is_loopback_host, presented_token, split_host
 
 OPEN = AccessPolicy.build(token=None, private=False)
 TOKEN = AccessPolicy.build(token="s3cret", private=False, allow_origin=["http://ops.example:9000/"])

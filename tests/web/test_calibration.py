@@ -16,8 +16,8 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from p3dx_web.profile import DEMO_PROFILE_PATH, load_requests
-from p3dx_web.settings import Settings
+from p3dx_web.control.profile import DEMO_PROFILE_PATH, load_requests
+from p3dx_web.core.settings import Settings
 from protocol import ConfigRobot
 
 from .conftest import controller_of, running_client, wait_for

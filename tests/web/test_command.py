@@ -7,7 +7,8 @@ import math
 
 import pytest
 
-from p3dx_web.command import REST, TELEOP, ZERO, CommandArbiter, DriverSeat, SourceSpec, Twist
+from p3dx_web.control.arbiter import REST, TELEOP, CommandArbiter, DriverSeat, SourceSpec
+from p3dx_web.core.types import ZERO, Twist
 
 TIMEOUT = 0.5
 

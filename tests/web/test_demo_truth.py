@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from p3dx_web.cli import main
-from p3dx_web.settings import Settings
+from p3dx_web.core.settings import Settings
 from tests.web.conftest import controller_of, running_client
 from tests.web.test_host_odometry import drive, run_mode
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from p3dx_web import events
+from p3dx_web.core import events
 
 
 @dataclass

@@ -11,7 +11,7 @@ from collections.abc import Iterator
 import pytest
 import serial
 
-from p3dx_web import fastport
+from p3dx_web.link import fastport
 
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="fastport is for POSIX ports only")
 

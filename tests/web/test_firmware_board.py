@@ -12,8 +12,8 @@ from fastapi.testclient import TestClient
 from emulator import Emulator, EmulatorConfig, Mode
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.app import create_app
-from p3dx_web.followups import LEFT_EMERGENCY_INTO_CONFIG, LONG_PRESS_IN_CONFIG
-from p3dx_web.settings import Settings
+from p3dx_web.core.settings import Settings
+from p3dx_web.safety.followups import LEFT_EMERGENCY_INTO_CONFIG, LONG_PRESS_IN_CONFIG
 from protocol import ConfigLed, MessageType, ModeChangeRun, Result, encode
 
 from .conftest import (

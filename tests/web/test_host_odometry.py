@@ -18,8 +18,8 @@ from fastapi.testclient import TestClient
 
 from emulator import Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty
-from p3dx_web.odometry import repeats_counts
-from p3dx_web.settings import Settings
+from p3dx_web.core.settings import Settings
+from p3dx_web.odometry.host import repeats_counts
 from tests.waiting import OdometryCollector
 from tests.web.conftest import controller_of, running_client, server_settings, wait_for
 

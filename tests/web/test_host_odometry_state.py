@@ -8,8 +8,8 @@ import random
 
 import pytest
 
-from p3dx_web.odometry import HostOdometry
-from p3dx_web.reckoner import ErrorModel
+from p3dx_web.odometry.host import HostOdometry
+from p3dx_web.odometry.reckoner import ErrorModel
 from protocol import DEFAULT_ROBOT, ConfigRobot
 from tests.web.tick_board import TickBoard
 

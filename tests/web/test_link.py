@@ -10,11 +10,11 @@ import pytest
 
 from emulator import DEMO_PROFILE_PATH, Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty, serve_tcp
-from p3dx_web.command import Twist
-from p3dx_web.link import LinkClosed, LinkTimeout, RobotLink
-from p3dx_web.mode import STATUS_TYPES, RobotMode
-from p3dx_web.profile import load_requests
-from p3dx_web.wire import LinkEvent
+from p3dx_web.control.profile import load_requests
+from p3dx_web.core.types import Twist
+from p3dx_web.link.robot_link import LinkClosed, LinkTimeout, RobotLink
+from p3dx_web.link.wire import LinkEvent
+from p3dx_web.safety.mode import STATUS_TYPES, RobotMode
 from protocol import ModeChangeRun, Request, Response, Result
 
 from .conftest import wait_for

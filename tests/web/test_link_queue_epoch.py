@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from p3dx_web.command import Twist
-from p3dx_web.link_queue import LinkQueue
-from p3dx_web.wire import LinkClosed
+from p3dx_web.core.types import Twist
+from p3dx_web.link.queue import LinkQueue
+from p3dx_web.link.wire import LinkClosed
 
 
 def test_a_command_from_before_a_reconnect_is_refused_and_a_fresh_one_goes_in() -> None:

@@ -16,7 +16,7 @@ import pytest
 import serial
 
 from emulator.transport import EmulatorHandle
-from p3dx_web.logs import RepeatLimiter, os_reason
+from p3dx_web.core.logs import RepeatLimiter, os_reason
 
 from .conftest import controller_of, running_client, server_settings, wait_for
 

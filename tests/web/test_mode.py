@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from p3dx_web.mode import Followup, ModeTracker, RobotMode
+from p3dx_web.safety.mode import Followup, ModeTracker, RobotMode
 from protocol import MessageType, Response, Result
 
 T = MessageType

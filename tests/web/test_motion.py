@@ -18,10 +18,10 @@ import pytest
 from fastapi.testclient import TestClient
 
 from emulator.transport import EmulatorHandle
-from p3dx_web import events
-from p3dx_web.odometry import repeats_counts
-from p3dx_web.schemas import MAX_DISTANCE
-from p3dx_web.settings import Settings
+from p3dx_web.core import events
+from p3dx_web.core.schemas import MAX_DISTANCE
+from p3dx_web.core.settings import Settings
+from p3dx_web.odometry.host import repeats_counts
 from protocol import MessageType
 
 from .conftest import controller_of, running_client, sent, server_settings, wait_for

@@ -5,8 +5,8 @@ from __future__ import annotations
 import asyncio
 import json
 
-from p3dx_web import events
-from p3dx_web.ws import ODOMETRY_QUEUE_SIZE, SLOW_CLIENT_TIMEOUT, OdometryFanout
+from p3dx_web.api.ws import ODOMETRY_QUEUE_SIZE, SLOW_CLIENT_TIMEOUT, OdometryFanout
+from p3dx_web.core import events
 
 
 def odometry(seq: int) -> events.Odometry:

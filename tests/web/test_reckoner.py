@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from p3dx_web.reckoner import DeadReckoner, ErrorModel, Geometry, wrap_angle
+from p3dx_web.odometry.reckoner import DeadReckoner, ErrorModel, Geometry, wrap_angle
 from protocol import Response
 from tests.web.tick_board import TICK, TickBoard
 
@@ -227,7 +227,7 @@ def test_bad_parameters_are_refused() -> None:
 
 def test_the_reckoner_is_pure_and_shares_nothing_with_the_emulator() -> None:
     """Importing it loads the standard library and protocol/ only: no emulator, no I/O."""
-    probe = ("import json, sys; before = set(sys.modules); import p3dx_web.reckoner; "
+    probe = ("import json, sys; before = set(sys.modules); import p3dx_web.odometry.reckoner; "
              "print(json.dumps(sorted({n.partition('.')[0] for n in set(sys.modules) - before})))")
     result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                             timeout=60, check=True, cwd=Path(__file__).parents[2])

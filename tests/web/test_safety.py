@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 
 from emulator import Mode
 from emulator.transport import EmulatorHandle
-from p3dx_web.followups import FOUND_IN_CONFIG
+from p3dx_web.safety.followups import FOUND_IN_CONFIG
 from protocol import MessageType
 
 from .conftest import controller_of, live_server, received_types, sent, server_settings, wait_for

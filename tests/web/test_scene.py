@@ -17,8 +17,8 @@ import zstandard
 from websockets.sync.client import ClientConnection, connect
 from websockets.sync.connection import Connection
 
-from p3dx_web.scene import BODY_SIZE, TRUTH_LABEL, TRUTH_OPACITY, RobotScene
-from p3dx_web.trail import PoseTrail
+from p3dx_web.scene.trail import PoseTrail
+from p3dx_web.scene.viser_scene import BODY_SIZE, TRUTH_LABEL, TRUTH_OPACITY, RobotScene
 from tests.waiting import wait_for
 
 WAIT = 10.0  # generous upper bound for the viser thread to act on a message; not a threshold

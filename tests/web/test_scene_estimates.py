@@ -11,10 +11,11 @@ import numpy as np
 import viser
 
 from emulator import Emulator, physics
-from p3dx_web import events
-from p3dx_web.odometry import Pose, TruthFrame
-from p3dx_web.scene import RobotScene
-from p3dx_web.scene_listener import SceneListener
+from p3dx_web.core import events
+from p3dx_web.core.types import Pose
+from p3dx_web.odometry.host import TruthFrame
+from p3dx_web.scene.listener import SceneListener
+from p3dx_web.scene.viser_scene import RobotScene
 from tests.web.test_scene import VirtualClock, clock, server  # noqa: F401  (fixtures)
 
 

@@ -13,9 +13,9 @@ from pydantic import ValidationError
 
 from emulator import DEMO_PROFILE_PATH
 from emulator.transport import EmulatorHandle
-from p3dx_web.addresses import PortInUse, reachable_hosts
 from p3dx_web.cli import main, ready_line, serve, settings_from_args
-from p3dx_web.settings import Settings
+from p3dx_web.core.addresses import PortInUse, reachable_hosts
+from p3dx_web.core.settings import Settings
 from protocol import CRC_SKIP, crc_field
 
 from .conftest import running_client, server_settings

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from p3dx_web.trail import PoseTrail, TrailChanges
+from p3dx_web.scene.trail import PoseTrail, TrailChanges
 
 
 def all_points(trail: PoseTrail) -> list[tuple[float, float]]:

@@ -13,7 +13,7 @@ from websockets.exceptions import InvalidStatus
 from websockets.sync.client import ClientConnection, connect
 
 from emulator.transport import EmulatorHandle
-from p3dx_web.settings import Settings
+from p3dx_web.core.settings import Settings
 from protocol import MessageType
 
 from .conftest import live_server, sent, server_settings, wait_for

@@ -1,0 +1,1 @@
+"""The HTTP API and WebSockets: routers, schemas in use, access control, offline docs."""

@@ -1,0 +1,44 @@
+"""`POST /api/odometry/reset`: restart the host's pose estimate (the board's cannot be reset)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Request
+
+from p3dx_web.api.deps import Controller
+from p3dx_web.control.controller import CommandRefused
+from p3dx_web.core.schemas import OdometryReset
+from p3dx_web.core.types import Pose
+from p3dx_web.odometry.host import TruthFrame
+
+router = APIRouter(prefix="/api/odometry", tags=["odometry"])
+BOARD_NOTE = ("the board's own pose is unchanged: the firmware can only reset it at power-up; "
+              "it stays in every odometry message as \"firmware\"")
+
+
+@router.post("/reset")
+async def reset(request: Request, controller: Controller,
+                body: OdometryReset | None = None) -> dict[str, Any]:
+    """Set the host pose (origin without a body) and clear its covariance and gap count."""
+    motions = getattr(request.app.state, "motions", None)
+    if motions is not None and motions.motion is not None and motions.motion.running:
+        raise CommandRefused("not while a motion (or a calibration run) is under way: it "
+                             "closes on this pose; cancel it first (DELETE /api/motion)")
+    target = body or OdometryReset()
+    pose = controller.odometry.reset(target.x, target.y, target.theta)
+    controller.publish_origin("reset")  # a replay starts a new odom frame here too
+    frame: TruthFrame | None = getattr(request.app.state, "truth_frame", None)
+    handle = getattr(request.app.state, "emulator", None)
+    if frame is not None and handle is not None:
+        with handle.lock:
+            truth = handle.emulator.ground_truth
+        frame.rebase(Pose(truth.x, truth.y, truth.theta), pose)
+    latest = controller.latest_odometry
+    return {
+        "pose": {"x": pose.x, "y": pose.y, "theta": pose.theta},
+        "covariance_cleared": True,
+        "firmware_reset": False,
+        "firmware": latest["firmware"] if latest else None,
+        "note": BOARD_NOTE,
+    }

@@ -1,0 +1,296 @@
+"""WebSockets: `/ws/odometry` (fan-out, bounded feed per client) and `/ws/teleop` (drive).
+
+An odometry client that stops reading loses the oldest messages (its queue is bounded) and,
+once one send has been stuck for `SLOW_CLIENT_TIMEOUT` s, is dropped; nobody else waits for it.
+Teleop clients get state messages (mode, e-stop, driver, connected, stalled) and an
+`{"type": "event", "kind": "fault_pin" | "uart_error", ...}` for each unsolicited frame.
+Who may connect is decided before either handler runs, by `access.AccessMiddleware`.
+Both are listeners of the controller's event bus (`events.py`): `OdometryFanout` and
+`TeleopHub`, registered once in the app's lifespan.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import uuid
+from collections import deque
+from typing import Any
+
+from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from pydantic import ValidationError
+
+from p3dx_web.control.arbiter import TELEOP, DriverSeat
+from p3dx_web.control.controller import CommandRefused, RobotController, consume
+from p3dx_web.core import events
+from p3dx_web.core.schemas import VelocityRequest
+from p3dx_web.link.robot_link import LinkClosed
+
+router = APIRouter(tags=["websocket"])
+ODOMETRY_QUEUE_SIZE = 16
+MAX_TELEOP_MESSAGE = 1024
+SLOW_CLIENT_TIMEOUT = 5.0
+"""s a single odometry send may stay blocked (the client stopped reading) before it is dropped."""
+WATCHDOG_PERIOD = 1.0
+"""s between checks for stuck odometry sends (so a stuck client goes within 5–6 s)."""
+
+
+class OdometryFeed:
+    """One client's bounded backlog of encoded messages (the oldest drops out when full).
+
+    The fan-out's per-client, per-message work is a deque append and, when the client's
+    sender is idle, one future set; the sender is the client's only task."""
+
+    __slots__ = ("backlog", "sender", "sending_since", "waiter")
+
+    def __init__(self) -> None:
+        self.backlog: deque[str] = deque(maxlen=ODOMETRY_QUEUE_SIZE)
+        self.waiter: asyncio.Future[None] | None = None
+        self.sending_since: float | None = None
+        """Loop time the send in progress started (None between sends): for the watchdog."""
+        self.sender: asyncio.Task[None] | None = None
+
+    def put(self, text: str) -> None:
+        """Add one message and wake the sender if it waits (loop thread only)."""
+        self.backlog.append(text)
+        waiter = self.waiter
+        if waiter is not None:
+            self.waiter = None
+            if not waiter.done():
+                waiter.set_result(None)
+
+    async def get(self) -> str:
+        """The oldest message, waiting for one if there is none."""
+        backlog = self.backlog
+        while not backlog:
+            self.waiter = asyncio.get_running_loop().create_future()
+            await self.waiter
+        return backlog.popleft()
+
+
+class OdometryFanout:
+    """A bus listener: each odometry message, encoded once, into every client's feed.
+
+    Instead of a timeout per send, one check per `WATCHDOG_PERIOD` drops a client whose send
+    has been stuck for `SLOW_CLIENT_TIMEOUT` s (its sender task is cancelled)."""
+
+    accepts: tuple[type[events.Event], ...] = (events.Odometry,)
+
+    def __init__(self) -> None:
+        self._feeds: set[OdometryFeed] = set()
+        self._next_check = 0.0
+
+    @property
+    def clients(self) -> int:
+        """How many odometry streams are being fed."""
+        return len(self._feeds)
+
+    def subscribe(self) -> OdometryFeed:
+        """A new client's feed."""
+        feed = OdometryFeed()
+        self._feeds.add(feed)
+        return feed
+
+    def unsubscribe(self, feed: OdometryFeed) -> None:
+        """Stop feeding feed."""
+        self._feeds.discard(feed)
+
+    def on_event(self, event: events.Event) -> None:
+        """Put the message, encoded once, in every client's feed."""
+        assert isinstance(event, events.Odometry)
+        feeds = self._feeds
+        if not feeds:
+            return
+        encoded = event.encoded
+        for feed in feeds:
+            feed.put(encoded)
+        now = asyncio.get_running_loop().time()
+        if now >= self._next_check:
+            self._next_check = now + WATCHDOG_PERIOD
+            self.drop_stuck(now)
+
+    def drop_stuck(self, now: float) -> None:
+        """Cancel the sender of every client whose send has been stuck too long."""
+        for feed in self._feeds:
+            since = feed.sending_since
+            if since is not None and now - since > SLOW_CLIENT_TIMEOUT and feed.sender:
+                feed.sender.cancel()
+
+    def stop(self) -> None:
+        """Feed nobody any more."""
+        self._feeds.clear()
+
+
+@router.websocket("/ws/odometry")
+async def odometry_stream(websocket: WebSocket) -> None:
+    """Push every new odometry message (with the commanded velocity) to this client."""
+    fanout: OdometryFanout = websocket.app.state.odometry_fanout
+    await websocket.accept()
+    feed = fanout.subscribe()
+    sender = feed.sender = asyncio.create_task(_send_odometry(websocket, feed))
+    receiver: asyncio.Task[Any] | None = None
+    try:
+        while True:  # one task per message the client sends (rare), none per odometry message
+            receiver = asyncio.create_task(websocket.receive())
+            done, _ = await asyncio.wait({sender, receiver}, return_when=asyncio.FIRST_COMPLETED)
+            if sender in done or receiver.result()["type"] == "websocket.disconnect":
+                return  # a client that stopped reading, a failed send, or one that left
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        fanout.unsubscribe(feed)
+        await _cancel(sender, receiver)
+
+
+async def _send_odometry(websocket: WebSocket, feed: OdometryFeed) -> None:
+    """Send the feed's messages; the fan-out's watchdog cancels a send stuck too long."""
+    loop = asyncio.get_running_loop()
+    send = websocket.send_text
+    while True:
+        message = await feed.get()
+        feed.sending_since = loop.time()
+        await send(message)
+        feed.sending_since = None
+
+
+async def _cancel(*tasks: asyncio.Task[Any] | None) -> None:
+    """Cancel tasks and wait for them, whatever they ended with."""
+    for task in tasks:
+        if task is not None:
+            task.cancel()
+    for task in tasks:
+        if task is not None:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+
+
+class TeleopHub:
+    """Teleop clients, the driver seat, and the state message each of them is sent.
+
+    A bus listener: every `StateChanged` sends each client a fresh state message, every
+    `LinkNotice` an event message.
+    """
+
+    accepts: tuple[type[events.Event], ...] = (events.StateChanged, events.LinkNotice)
+
+    def __init__(self, controller: RobotController) -> None:
+        self.controller = controller
+        self.seat = DriverSeat()
+        self.outboxes: dict[str, asyncio.Queue[dict[str, Any]]] = {}
+
+    def on_event(self, event: events.Event) -> None:
+        """State change → state message; unsolicited frame → event message."""
+        if isinstance(event, events.LinkNotice):
+            self.broadcast_event(event.event)
+        else:
+            self.broadcast()
+
+    def stop(self) -> None:
+        """Nothing held beyond the clients' own sockets."""
+
+    def state_for(self, client: str) -> dict[str, Any]:
+        """The state message as client sees it."""
+        controller = self.controller
+        emergency = controller.emergency_state()
+        return {
+            "type": "state", "mode": controller.mode.value,
+            "emergency": emergency["active"], "emergency_source": emergency["source"],
+            "driver": self.seat.driver, "you": client, "you_drive": self.seat.driver == client,
+            "connected": controller.link.connected,
+            "stalled": controller.link.stats.stalled,
+            "warnings": controller.warnings(),
+            "motion": controller.motion,
+        }
+
+    def broadcast(self) -> None:
+        """Queue a fresh state message for every client."""
+        self.controller.driver = self.seat.driver
+        for client, outbox in self.outboxes.items():
+            outbox.put_nowait(self.state_for(client))
+
+    def broadcast_event(self, event: dict[str, Any]) -> None:
+        """Tell every client about an unsolicited frame from the board (fault pin, UART error)."""
+        for outbox in self.outboxes.values():
+            outbox.put_nowait({"type": "event", **event})
+
+    def join(self, client: str) -> asyncio.Queue[dict[str, Any]]:
+        """Register client (it drives if nobody does) and tell everyone."""
+        outbox: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
+        self.outboxes[client] = outbox
+        self.seat.join(client)
+        self.broadcast()
+        return outbox
+
+    def leave(self, client: str) -> None:
+        """Forget client; if it drove, its command stops at once."""
+        self.outboxes.pop(client, None)
+        if self.seat.leave(client):
+            self.controller.release(TELEOP)
+        self.broadcast()
+
+    def handle(self, client: str, text: str) -> str | None:
+        """Act on one client message; return an error message for a refused one."""
+        if len(text) > MAX_TELEOP_MESSAGE:
+            return f"message longer than {MAX_TELEOP_MESSAGE} characters"
+        try:
+            data = json.loads(text, parse_constant=_refuse_constant)
+        except ValueError as exc:
+            return f"not valid JSON: {exc}"
+        if not isinstance(data, dict):
+            return "a message is a JSON object"
+        if data.get("type") == "take_over" and len(data) == 1:
+            if self.seat.take_over(client) is not None:
+                self.controller.release(TELEOP)  # the old driver's command ends here
+            self.broadcast()
+            return None
+        try:
+            command = VelocityRequest.model_validate(data)
+        except ValidationError as exc:
+            return "not a velocity command: " + "; ".join(
+                f"{'.'.join(map(str, e['loc'])) or 'message'}: {e['msg']}" for e in exc.errors()
+            )
+        if self.seat.driver != client:
+            return "another client is driving; send {\"type\": \"take_over\"} to drive"
+        settings = self.controller.settings
+        if abs(command.linear) > settings.max_linear or abs(command.angular) > settings.max_angular:
+            return (f"beyond the server limits ({settings.max_linear} m/s, "
+                    f"{settings.max_angular} rad/s)")
+        try:
+            consume(self.controller.command(TELEOP, command.linear, command.angular))
+        except (CommandRefused, LinkClosed) as exc:
+            return str(exc)
+        return None
+
+
+def _refuse_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a number")
+
+
+@router.websocket("/ws/teleop")
+async def teleop(websocket: WebSocket) -> None:
+    """Drive with `{"linear", "angular"}`; `{"type": "take_over"}`; state pushed back."""
+    hub: TeleopHub = websocket.app.state.teleop
+    await websocket.accept()
+    client = uuid.uuid4().hex[:8]
+    outbox = hub.join(client)
+    sender = asyncio.create_task(_send_all(websocket, outbox))
+    try:
+        while True:
+            message = await websocket.receive()
+            if message["type"] == "websocket.disconnect":
+                break
+            text = message.get("text")
+            error = "binary messages are not commands" if text is None else hub.handle(client, text)
+            if error is not None:
+                outbox.put_nowait({"type": "error", "message": error})
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        hub.leave(client)
+        await _cancel(sender)
+
+
+async def _send_all(websocket: WebSocket, outbox: asyncio.Queue[dict[str, Any]]) -> None:
+    while True:
+        await websocket.send_json(await outbox.get())

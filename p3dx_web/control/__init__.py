@@ -1,0 +1,1 @@
+"""Who may drive: the command arbiter, the controller (link ↔ asyncio), shared actions."""

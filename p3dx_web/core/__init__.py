@@ -1,0 +1,1 @@
+"""Small shared vocabulary every layer may import: types, events, settings, schemas, logging."""

@@ -1,0 +1,321 @@
+"""`FramedPort`: one request → one answer over an open pyserial port (used by one thread).
+
+Errors (whose fault): `LinkError` → `LinkClosed` (the port is down or not there: local,
+HTTP 503) and `LinkTimeout` (the board did not answer in time: remote, HTTP 504).
+
+A request that draws no answer within the timeout is counted and late bytes are drained
+for one more timeout. A lost byte leaves the board's 41-byte receive window misaligned: the
+first sign is a timeout, then every request is answered Error_UART_Crc (protocol.md,
+"Misalignment"). So two CRC-error answers in a row — never a timeout alone, which may just
+be a slow answer — trigger realignment: single filler bytes until one draws an answer, then
+nothing more until that whole answer is in (a byte sent while the board transmits is held over
+and misaligns it by one again). A window off by two or more bytes heals by itself: the board
+answers Error_UART_Crc, then a type-0 Error_UART_Overrun frame (firmware.md item 2), so after
+every Error_UART_Crc answer the port waits a moment for that frame before sending anything.
+An answer with a UART error (4–10) means the firmware did nothing, so the request is sent
+again (at most `UART_RETRIES` times). Unsolicited frames — Response{Error_FaultPinTriggered}
+and every type-0 (UART error) frame — are counted, handed to `on_event`, and never taken as
+answers. `STALL_TIMEOUTS` timeouts in a row mark the link stalled (silent board); the first
+answer after a stall may be a stale one from a backlog, so it is not trusted: the line is
+drained until quiet and `recovered` tells the owner to re-learn the mode.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import serial
+
+from p3dx_web.core.logs import RepeatLimiter
+from p3dx_web.link import fastport
+from protocol import (
+    FRAME_SIZE,
+    FrameReader,
+    MessageType,
+    Request,
+    Response,
+    Result,
+    RunGetStatus,
+    encode,
+    result_name,
+)
+
+log = logging.getLogger(__name__)
+
+FILLER = b"\x00"
+MAX_FILLERS = 41
+"""A misaligned board needs at most 40 (protocol.md); the 41st covers a board that was aligned
+after all (two corrupted requests in a row), which 41 fillers leave aligned again."""
+FILLER_WAIT_MIN = 0.005
+"""s: the shortest wait for the answer a filler may draw (the wait is 2 × RTT, at most the
+transaction timeout); a late answer only costs one more realignment."""
+SELF_HEAL_WAIT = 0.012
+"""s: how long after an Error_UART_Crc answer a type-0 Overrun frame may start (the board sends
+it right after its answer; one frame is 3.56 ms)."""
+STALL_TIMEOUTS = 3
+QUIET_DRAIN_MAX = 1.0
+"""s: the longest a post-stall drain waits for the line to go quiet."""
+RTT_SMOOTHING = 0.1
+UART_RETRIES = 2
+UART_ERRORS = frozenset(range(int(Result.Error_UART_Crc), int(Result.Error_UART_Overrun) + 1))
+
+
+class LinkError(Exception):
+    """The link could not carry a request."""
+
+
+class LinkClosed(LinkError):
+    """The serial port is not open (unplugged, not there yet, or the server is stopping)."""
+
+
+class LinkTimeout(LinkError):
+    """The board sent no answer within the transaction timeout."""
+
+
+@dataclass
+class LinkStats:
+    """Counters of the link since start-up; rtt_ms is an EWMA of answered transactions."""
+
+    tx_frames: int = 0
+    rx_frames: int = 0
+    crc_errors: int = 0
+    timeouts: int = 0
+    resyncs: int = 0
+    realigns: int = 0
+    faults: int = 0
+    uart_errors: int = 0
+    board_crc_errors: int = 0
+    """Answers Error_UART_Crc: the board saw a bad frame (or a misaligned window)."""
+    fillers: int = 0
+    last_realign_fillers: int = 0
+    self_realigns: int = 0
+    """Misalignments the board healed by itself (Error_UART_Crc, then a type-0 Overrun)."""
+    stalls: int = 0
+    stalled: bool = False
+    """STALL_TIMEOUTS or more timeouts in a row, nothing heard since."""
+    reconnects: int = 0
+    open_failures: int = 0
+    rtt_ms: float | None = None
+
+
+@dataclass(frozen=True)
+class LinkEvent:
+    """An unsolicited frame from the board: the fault pin, or a type-0 UART error frame."""
+
+    kind: str
+    """"fault_pin" or "uart_error"."""
+    result: str
+    code: int
+    stamp: float
+    """Unix time it was read."""
+
+    @classmethod
+    def of(cls, frame: Response, stamp: float) -> LinkEvent:
+        """The event a fault or UART-error frame stands for."""
+        code = int(frame.result)
+        name = result_name(code)
+        kind = "uart_error" if frame.type is MessageType.None_ else "fault_pin"
+        return cls(kind, name, code, stamp)
+
+    def as_dict(self) -> dict[str, str | int | float]:
+        """The event as the API shows it."""
+        return {"kind": self.kind, "result": self.result, "code": self.code, "stamp": self.stamp}
+
+
+class FramedPort:
+    """An open port plus the host-side framer; `transact` raises serial errors to the caller."""
+
+    def __init__(self, port: serial.SerialBase, *, crc: bool, timeout: float,
+                 stats: LinkStats, on_event: Callable[[Response], None] | None = None,
+                 tap: Callable[[str, bytes], None] | None = None) -> None:
+        self.port = fastport.wrap(port)
+        """The port, under `fastport` on POSIX (same timeouts, fewer system calls)."""
+        self.tap = tap
+        """Told every byte written ("tx") and read ("rx"), as it was (for a recorder)."""
+        self._crc = crc
+        self._timeout = timeout
+        self.stats = stats
+        self.on_event = on_event
+        self.recovered = False
+        """Set when an answer ended a stall; the owner clears it after re-learning the mode."""
+        self._reader = FrameReader()
+        self._status_frame = encode(RunGetStatus(), crc=crc)
+        """The poll's frame, encoded once: Run_GetStatus has no fields."""
+        self._crc_streak = 0
+        self._timeout_streak = 0
+        self._reader_crc_base = stats.crc_errors
+        self._reader_resync_base = stats.resyncs
+        self._repeats = RepeatLimiter(log)
+
+    def close(self) -> None:
+        """Close the port, ignoring errors of a port that is already gone."""
+        with contextlib.suppress(serial.SerialException, OSError):
+            self.port.close()
+
+    def transact(self, request: Request) -> Response | None:
+        """Send request, return its answer (re-sent after UART errors), None after a timeout."""
+        answer = self._transact_once(request)
+        for _ in range(UART_RETRIES):
+            if answer is None or int(answer.result) not in UART_ERRORS:
+                break
+            answer = self._transact_once(request)
+        return answer
+
+    def _transact_once(self, request: Request) -> Response | None:
+        port = self.port
+        if port.in_waiting:
+            self._absorb(port.read(port.in_waiting))
+        frame = (self._status_frame if request.__class__ is RunGetStatus
+                 else encode(request, crc=self._crc))
+        port.write(frame)
+        if self.tap is not None:
+            self.tap("tx", frame)
+        stats = self.stats
+        stats.tx_frames += 1
+        sent = time.monotonic()
+        answer = self._await_answer(sent + self._timeout)
+        if answer is None:
+            stats.timeouts += 1
+            self._timeout_streak += 1
+            if self._timeout_streak >= STALL_TIMEOUTS and not self.stats.stalled:
+                self.stats.stalled = True
+                self.stats.stalls += 1
+            self._drain()
+            return None
+        self._timeout_streak = 0
+        if self.stats.stalled:
+            self._drain_until_quiet()  # this answer may belong to a request long gone
+            self.stats.stalled = False
+            self.recovered = True
+            return None
+        rtt = (time.monotonic() - sent) * 1000.0
+        previous = stats.rtt_ms
+        stats.rtt_ms = rtt if previous is None else (
+            (1 - RTT_SMOOTHING) * previous + RTT_SMOOTHING * rtt)
+        if answer.result == Result.Error_UART_Crc:
+            self.stats.board_crc_errors += 1
+            self._crc_streak += 1
+            if self._healed_itself():
+                self._crc_streak = 0
+            elif self._crc_streak >= 2:
+                self._crc_streak = 0
+                self._realign()
+        else:
+            self._crc_streak = 0
+        return answer
+
+    def _healed_itself(self) -> bool:
+        """After an Error_UART_Crc answer: did a type-0 Overrun follow (window realigned)?"""
+        uart_errors = self.stats.uart_errors
+        deadline = time.monotonic() + min(self._timeout, SELF_HEAL_WAIT)
+        while time.monotonic() < deadline or self._reader.pending:
+            data = self.port.read(max(1, FRAME_SIZE - self._reader.pending))
+            if data:
+                deadline = max(deadline, time.monotonic() + self._timeout)  # finish the frame
+            leftovers = self._absorb(data)
+            if leftovers:  # not ours to take: an answer cannot come unasked
+                log.warning("unexpected frame after an Error_UART_Crc answer: %s", leftovers)
+            if self.stats.uart_errors != uart_errors:
+                self.stats.self_realigns += 1
+                self._repeats.log(logging.INFO, "self", "the board realigned its receive "
+                                  "window by itself (Error_UART_Crc, then a type-0 Overrun)")
+                return True
+            if not data and time.monotonic() >= deadline:
+                break
+        self._reader.clear()
+        return False
+
+    def _await_answer(self, deadline: float) -> Response | None:
+        """The first answer to arrive before deadline (bytes read frame by frame, none lost)."""
+        read, reader = self.port.read, self._reader
+        while True:
+            data = read(max(1, FRAME_SIZE - reader.pending))
+            answers = self._absorb(data)
+            if answers:
+                # read() stops at one frame's worth of bytes, so this is at most one answer
+                # and anything after it stays in the port for the next absorb.
+                return answers[0]
+            if time.monotonic() >= deadline:
+                return None
+
+    def _absorb(self, data: bytes) -> list[Response]:
+        """Feed bytes to the framer; count; set unsolicited fault frames aside."""
+        if not data:
+            return []
+        if self.tap is not None:
+            self.tap("rx", data)
+        answers: list[Response] = []
+        stats, reader = self.stats, self._reader
+        for message in reader.feed(data):
+            assert isinstance(message, Response)
+            stats.rx_frames += 1
+            if message.type is MessageType.None_:
+                stats.uart_errors += 1
+            elif message.result == Result.Error_FaultPinTriggered:
+                stats.faults += 1
+            else:
+                answers.append(message)
+                continue
+            if self.on_event is not None:
+                self.on_event(message)
+        stats.crc_errors = self._reader_crc_base + reader.crc_errors
+        stats.resyncs = self._reader_resync_base + reader.resyncs
+        return answers
+
+    def _drain(self) -> None:
+        """Wait one timeout for late bytes, then drop whatever is buffered."""
+        time.sleep(self._timeout)
+        if self.port.in_waiting:
+            self._absorb(self.port.read(self.port.in_waiting))
+        self._reader.clear()
+
+    def _drain_until_quiet(self) -> None:
+        """Read (and absorb) until no byte came for one timeout, then drop what is buffered."""
+        end = time.monotonic() + QUIET_DRAIN_MAX
+        quiet_since = time.monotonic()
+        while time.monotonic() < end and time.monotonic() - quiet_since < self._timeout:
+            data = self.port.read(max(1, self.port.in_waiting))
+            if data:
+                self._absorb(data)
+                quiet_since = time.monotonic()
+        self._reader.clear()
+
+    def _realign(self) -> None:
+        """Send single filler bytes until one draws an answer: the board's window is aligned."""
+        self.stats.realigns += 1
+        port = self.port
+        rtt = (self.stats.rtt_ms or 1000.0 * self._timeout) / 1000.0
+        wait = min(self._timeout, max(FILLER_WAIT_MIN, 2.0 * rtt))
+        tap = self.tap
+        for sent in range(1, MAX_FILLERS + 1):
+            port.write(FILLER)
+            if tap is not None:
+                tap("tx", FILLER)
+            self.stats.fillers += 1
+            self.stats.last_realign_fillers = sent
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline:
+                first = port.read(max(1, port.in_waiting))
+                if first:
+                    self._finish_answer(first)
+                    self._repeats.log(logging.INFO, "realign", "realigned the board's receive "
+                                      "window with %d filler bytes", sent)
+                    return
+        self._repeats.log(logging.WARNING, "realign-failed", "%d filler bytes drew no answer: "
+                          "the board may be silent", MAX_FILLERS)
+
+    def _finish_answer(self, data: bytes) -> None:
+        """Read the rest of the answer a filler drew (nothing may be sent before it is in)."""
+        deadline = time.monotonic() + self._timeout
+        while len(data) < FRAME_SIZE and time.monotonic() < deadline:
+            data += self.port.read(FRAME_SIZE - len(data))
+        if self.tap is not None:
+            self.tap("rx", data)
+        time.sleep(min(self._timeout, SELF_HEAL_WAIT))  # a type-0 that might follow it
+        if self.port.in_waiting:
+            self._absorb(self.port.read(self.port.in_waiting))
+        self._reader.clear()

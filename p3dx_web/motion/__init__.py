@@ -1,0 +1,1 @@
+"""Server-run motions: pure planners and the runner that drives them."""

@@ -1,0 +1,1 @@
+"""The host's own pose: the dead reckoner and the odometry fed from the link."""

@@ -1,0 +1,1 @@
+"""The viser 3D scene: robot, trail, ground truth; view only."""
