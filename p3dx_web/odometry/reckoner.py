@@ -16,8 +16,10 @@ uniform, so E[p_{k−1}] = r(s_{k−1}) · T_c/2 (r: tick rate) and a plain sum 
 T_c / (2 T) = poll rate ÷ (2 × control rate). The reckoner subtracts p̂ = r̂ · T_c/2, r̂ the
 mean of interval k−1's corrected rate and interval k's rate R_k / (T_k + T_c/2) (which
 solves R_k = r·T_k + r·T_c/2 at a constant rate): first-order exact under steady
-acceleration. After a gap or a link-up only interval k's rate is used. What is left is the
-phase noise, zero-mean, r·T_c/√12 ticks per answer.
+acceleration. T_k is the arrival stamps' interval, not `delta_millis`: the board's HAL clock
+stops while it answers (firmware.md, item 16), its control timer does not. After a gap or a
+link-up only interval k's rate is used. What is left is the phase noise, zero-mean,
+r·T_c/√12 ticks per answer.
 
 **Lost answers.** A status exchange whose answer never arrived still restarted the board's
 counters, so its ticks are gone. The next answer's ticks cover only its own `delta_millis`;
@@ -227,7 +229,7 @@ class DeadReckoner:
         raw_left, raw_right = answer.ticks_left, answer.ticks_right
         half = self._half_period
         if link_up:
-            period = 0.0
+            period = clock = 0.0
             left, right = float(raw_left), float(raw_right)  # no rate known: robot at rest
             self._prev_rates = None
         else:
@@ -235,8 +237,11 @@ class DeadReckoner:
             if since * 1000.0 - ms > 32768.0:  # u16 wrap: the stamps say how many
                 ms += 65536 * round((since * 1000.0 - ms) / 65536.0)
             period = ms / 1000.0
+            # the stamps time the correction: the board's HAL clock stops while it answers
+            # (its delta_millis lose about 2.6 ms per exchange), the control timer does not
+            clock = since if since > 0.0 and not lost else period
             if half > 0.0:
-                rate_left, rate_right = raw_left / (period + half), raw_right / (period + half)
+                rate_left, rate_right = raw_left / (clock + half), raw_right / (clock + half)
                 previous = self._prev_rates if not lost else None
                 if previous is not None:
                     rate_left = 0.5 * (rate_left + previous[0])
@@ -260,7 +265,7 @@ class DeadReckoner:
                    (var_left + var_right) * 0.25, (var_left + var_right) / (b * b),
                    (var_right - var_left) / (2.0 * b))
         if period > 0.0:
-            self._prev_rates = (left / period, right / period)
+            self._prev_rates = (left / clock, right / clock)
             self.linear = (d_left + d_right) * 0.5 / period
             self.angular = (d_right - d_left) / (b * period)
             self._twist_inputs = (var_left, var_right, left, right, period)
