@@ -15,6 +15,7 @@ from protocol import Result
 
 if TYPE_CHECKING:
     from .board import Emulator
+    from .config import EmulatorConfig
 
 UART_ERRORS = {
     "pe": Result.Error_UART_Parity,
@@ -109,19 +110,27 @@ def parse(line: str) -> BoardAction:
     raise ValueError(f"unknown command {name!r}; one of: {', '.join(ACTIONS)}")
 
 
+def check(action: BoardAction, config: EmulatorConfig) -> None:
+    """ValueError if this board could never take the action (a voltage its battery cannot
+    have); what the board's state refuses (a button already down) only `apply` can tell."""
+    if action.name == "battery":
+        assert action.volts is not None
+        low, high = config.battery_empty_v, config.battery_full_v
+        if not low <= action.volts <= high:
+            raise ValueError(f"battery voltage must be within {low} and {high} V "
+                             f"(the emulated battery's empty and full), got {action.volts}")
+
+
 def apply(action: BoardAction, emulator: Emulator) -> dict[str, Any] | None:
     """Do it to the board now; the board's state for "dump", else None. ValueError (and no
-    change) for an action the board's state refuses: a button already down, a voltage the
-    emulated battery cannot have."""
+    change) for an action `check` refuses or the board's state refuses (a button already
+    down or up)."""
+    check(action, emulator.config)
     name = action.name
     if name == "dump":
         return board_state(emulator)
     if name == "battery":
         assert action.volts is not None
-        low, high = emulator.config.battery_empty_v, emulator.config.battery_full_v
-        if not low <= action.volts <= high:
-            raise ValueError(f"battery voltage must be within {low} and {high} V "
-                             f"(the emulated battery's empty and full), got {action.volts}")
         emulator.battery_voltage = action.volts
     elif name == "uart-error":
         assert action.uart_error is not None

@@ -6,7 +6,8 @@ ticks are not repeated (5), the pose reads identity before the first tick (8), t
 pin interrupt works (9), bad LED voltages (7) and ticks ≥ 2³¹ (12) are refused at Config,
 the long button press only leaves Emergency (13), and both encoders count ×4 (14). The line
 discipline (2), the timer rates (3, 4), the first `delta_millis` from reset (6), what feeds
-the watchdog (11) and the UART error's one-tick stop (10) stay.
+the watchdog (11), the UART error's one-tick stop (10), the stall while answering (16) and
+the buttons' debounce (17) stay. Item numbers: docs/firmware.md.
 """
 
 from __future__ import annotations

@@ -203,3 +203,19 @@ def test_dump_is_the_firmwares_state_as_json() -> None:
     assert decoded["motors_enabled"] == [True, True] and decoded["control_running"] is True
     assert decoded["hal_ms"] <= decoded["uptime"] * 1000
     assert decoded["user_button"] == "up" and decoded["odometry"]["x"] > 0
+
+
+def test_the_motors_button_in_config_leaves_run_unreachable_until_a_reset() -> None:
+    """It starts the PWM channels; ModeChange_Run's motor init then finds them running
+    (Error_Hal), after starting the encoders, which every later ModeChange_Run finds running
+    too, as after a bad LED config (7). A reset clears it."""
+    emulator = Emulator()
+    emulator.advance(0.5)
+    do(emulator, "motors-click")
+    assert send(emulator, ModeChangeRun()).result == Result.Error_Hal
+    emulator.advance(0.5)
+    do(emulator, "motors-click")  # the drivers off again: the encoders still run
+    assert send(emulator, ModeChangeRun()).result == Result.Error_Hal
+    assert emulator.mode is Mode.CONFIG
+    emulator.power_cycle()
+    assert send(emulator, ModeChangeRun()).result == Result.Ok
