@@ -4,7 +4,7 @@ import { ReconnectingSocket, accessToken, callApi, describeResult } from "./api.
 import { setupConfigForms, updateConfigForms } from "./config.js";
 import { EventLog, boardEventText, stateChanges } from "./eventlog.js";
 import { SceneFocusGuard } from "./focus.js";
-import { setupPowerCycle } from "./firmware.js";
+import { setupBoardPanel, setupPowerCycle } from "./firmware.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
 import { KeyboardInput } from "./keyboard.js";
@@ -364,6 +364,7 @@ async function loadInfo() {
   }
   if (state.info.viser_url) $("viser-frame").src = sceneUrl(state.info.viser_url);
   setupPowerCycle(state.info, showMessage);
+  setupBoardPanel(state.info, showMessage);
   const demo = state.info.demo ? " · demo (emulated robot)" : "";
   $("scene-legend").hidden = !(state.info.demo && state.info.viser_url);
   $("about").textContent = `p3dx-web ${state.info.version ?? ""}${demo} · poll ${state.info.poll_hz ?? "?"} Hz`;
