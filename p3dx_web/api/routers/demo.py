@@ -52,7 +52,8 @@ class BoardRequest(Strict):
 @router.post("/board", responses={404: {"description": "not in demo mode"},
                                   409: {"description": "the board's state refuses it "
                                                        "(a button already down or up)"},
-                                  422: {"description": "not a board input"}})
+                                  422: {"description": "not a board input"},
+                                  503: {"description": "the emulator did not answer"}})
 async def board(body: BoardRequest, request: Request, settings: AppSettings) -> dict[str, Any]:
     """Work the emulated board's inputs: the user button (down, up, a short or a long
     press timed on the board's clock), the motors button, a UART error, the battery voltage;
@@ -69,4 +70,6 @@ async def board(body: BoardRequest, request: Request, settings: AppSettings) -> 
         state = await run_in_threadpool(handle.control, controls.BoardAction("dump"))
     except ValueError as exc:
         raise HTTPException(409, str(exc)) from None
+    except RuntimeError as exc:  # the emulator's thread is gone or did not answer
+        raise HTTPException(503, str(exc)) from None
     return {"action": body.action, "board": state}
