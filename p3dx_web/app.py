@@ -246,15 +246,16 @@ async def _start_replay(app: FastAPI, settings: Settings,
 
 async def _start_recording(app: FastAPI, settings: Settings, controller: RobotController,
                            stack: contextlib.AsyncExitStack) -> None:
-    """Recording to MCAP (issue 16), when the record extra is installed; it stops after the
+    """Recording to MCAP (issue 16), when mcap is installed (a default dependency); it stops after the
     link, so the shutdown's zero is in the file."""
     app.state.recording = None
     try:
         from p3dx_web.recording.service import install
     except ImportError:
         if settings.record:
-            raise RuntimeError("recording needs the record extra: "
-                               "pip install 'p3dx-web[record]'") from None
+            raise RuntimeError("recording needs mcap and foxglove-sdk, which the install "
+                               "brings: .venv/bin/pip install -e . (in the repository's "
+                               "folder)") from None
         return
     app.state.recording = await install(app, settings, controller, stack)
 
@@ -267,8 +268,8 @@ async def _start_foxglove(app: FastAPI, settings: Settings, controller: RobotCon
     if not settings.foxglove:
         return
     if importlib.util.find_spec("foxglove") is None:
-        log.warning("Foxglove live needs the record extra (pip install 'p3dx-web[record]'); "
-                    "not serving it")
+        log.warning("Foxglove live needs foxglove-sdk, which the install brings "
+                    "(.venv/bin/pip install -e . in the repository's folder); not serving it")
         return
     from p3dx_web.core.addresses import PortInUse
     from p3dx_web.foxglove.endpoint import start_foxglove

@@ -8,25 +8,15 @@ import contextlib
 import logging
 import signal
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import uvicorn
-from pydantic import ValidationError
+if TYPE_CHECKING:  # the heavy imports happen inside main(), where Ctrl-C is one line
+    import uvicorn
 
-from p3dx_web.app import create_app
-from p3dx_web.control.profile import (
-    ProfileError,
-    check_demo_profile,
-    load_error_model,
-    load_requests,
-)
-from p3dx_web.core.access import generate_token, is_loopback_host
-from p3dx_web.core.addresses import PortInUse, check_port_free, reachable_hosts
-from p3dx_web.core.logs import configure_logging
-from p3dx_web.core.settings import Settings
-from p3dx_web.ros2.environment import INSTALL_HINT as ROS2_HINT
-from p3dx_web.ros2.environment import available as ros2_available
-from p3dx_web.serving import bound_port, uvicorn_config
+    from p3dx_web.core.settings import Settings
+
+log = logging.getLogger("p3dx_web.cli")
+STOPPED = "p3dx-web: stopped (Ctrl-C)"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,7 +27,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "from a browser, read its odometry over HTTP and WebSocket, watch it in 3D.",
         epilog="examples:\n"
                "  p3dx-web --demo                     try it with the built-in emulated robot\n"
-               "  p3dx-web --serial /dev/ttyACM0      the real robot on USB serial\n"
+               "  p3dx-web                            the real robot, found on USB by its id\n"
+               "  p3dx-web --list-ports               the serial ports this machine has\n"
+               "  p3dx-web udev-rule [--install]      the udev rule: /dev/p3dx, no "
+               "ModemManager\n"
                "  p3dx-web --host 0.0.0.0             reachable from other machines (a token is "
                "generated)\n\n"
                "Every flag can also be set as an environment variable P3DX_<FLAG> "
@@ -46,14 +39,21 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--serial", metavar="DEVICE",
-                        help="the robot's serial port or a pyserial URL such as "
-                             "socket://HOST:PORT (default /dev/ttyACM0)")
+                        help="the robot's serial port, a pyserial URL such as "
+                             "socket://HOST:PORT, or auto (the default): the one board found "
+                             "by its USB id (ST-LINK 0483:374B and newer)")
+    source.add_argument("--list-ports", action="store_true",
+                        help="print the serial ports this machine has, the board's marked, "
+                             "and exit")
     source.add_argument("--demo", action="store_true",
                         help="drive a built-in emulated robot instead (no hardware needed)")
     source.add_argument("--replay", metavar="FILE",
                         help="serve a recording (MCAP) read-only instead of a robot")
+    parser.add_argument("--wait", action="store_true",
+                        help="with --serial auto: wait for the board to be plugged in and "
+                             "powered instead of stopping")
     parser.add_argument("--speed", type=float, dest="replay_speed", metavar="X",
-                        help="replay speed factor (default 1)")
+                        help="with --replay: replay speed factor (default 1)")
     parser.add_argument("--host", metavar="ADDRESS",
                         help="address to listen on (default 127.0.0.1, this machine only; "
                              "0.0.0.0 for every network, which needs a token)")
@@ -116,9 +116,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class UsageError(ValueError):
+    """A flag given where it cannot work (one line: which, and what it needs)."""
+
+
 def settings_from_args(argv: list[str] | None) -> Settings:
-    """Settings from flags over env; ValidationError with a clear message if out of range."""
+    """Settings from flags over env; ValidationError or UsageError (one line) if bad."""
+    from p3dx_web.core.access import generate_token, is_loopback_host
+    from p3dx_web.core.settings import Settings
+
     values: dict[str, Any] = vars(build_parser().parse_args(argv))
+    values.pop("list_ports", None)
+    if "replay_speed" in values and "replay" not in values:
+        raise UsageError(f"--speed {values['replay_speed']:g} is the replay speed: it needs "
+                         "--replay FILE (the robot's own speed limit is --max-linear)")
+    if values.get("wait") and values.get("serial", "auto") != "auto":
+        raise UsageError("--wait waits for the board to appear: it goes with --serial auto "
+                         "(the default), not with a named port")
     if "crc" in values:
         values["crc"] = values["crc"] == "on"
     if "record_dir" in values:
@@ -129,24 +143,64 @@ def settings_from_args(argv: list[str] | None) -> Settings:
     return settings
 
 
-def ready_line(settings: Settings, port: int, hosts: list[str] | None = None) -> str:
-    """The one line printed once the server accepts connections.
+def dashboard_urls(settings: Settings, port: int, hosts: list[str] | None = None) -> list[str]:
+    """The dashboard's URLs with the token, other machines' addresses first, loopback last."""
+    from p3dx_web.core.addresses import reachable_hosts
 
-    On a wildcard host it names the addresses other machines can use (`hosts`, found from
-    this machine's interfaces when not given), loopback last.
-    """
     query = f"?token={settings.token}" if settings.token else ""
     if hosts is None:
         hosts = reachable_hosts(settings.host)
-    urls = [f"http://{host}:{port}/{query}" for host in hosts]
+    return [f"http://{host}:{port}/{query}" for host in hosts]
+
+
+def ready_line(settings: Settings, port: int, hosts: list[str] | None = None,
+               foxglove: str | None = None, recording: str | None = None) -> str:
+    """The one line printed once the server accepts connections.
+
+    On a wildcard host it names the addresses other machines can use (`hosts`, found from
+    this machine's interfaces when not given), loopback last; then Foxglove live's URL and
+    the recording file when there are."""
+    urls = dashboard_urls(settings, port, hosts)
     also = f" (also {', '.join(urls[1:])})" if len(urls) > 1 else ""
-    return f"p3dx-web: dashboard at {urls[0]}{also}"
+    line = f"p3dx-web: dashboard at {urls[0]}{also}"
+    if foxglove:
+        line += f"; Foxglove at {foxglove}"
+    if recording:
+        line += f"; recording to {recording}"
+    return line
+
+
+def _started_extras(app: Any) -> dict[str, str | None]:
+    """Foxglove live's URL and the file being recorded, from a started app."""
+    state = app.state
+    service = getattr(state, "recording", None)
+    recorder = getattr(service, "recorder", None)
+    path = getattr(getattr(recorder, "writer", None), "path", None)
+    return {"foxglove": getattr(state, "foxglove_url", None),
+            "recording": str(path) if path is not None else None}
+
+
+def _show_qr(settings: Settings, url: str) -> None:
+    """The dashboard URL as a QR code, on stdout and in the log, when a phone may open it."""
+    from p3dx_web.core.access import is_loopback_host
+    from p3dx_web.startup.qr import qr_text
+
+    if is_loopback_host(settings.host) or "://127." in url or "://[::1]" in url:
+        return
+    code = qr_text(url)
+    print(code, flush=True)
+    log.info("the dashboard for a phone on this network, %s:\n%s", url, code)
 
 
 async def serve(settings: Settings) -> bool:
     """Run uvicorn until Ctrl-C/SIGTERM (the lifespan then zeroes the robot and stops all).
 
     Return False if it never started (lifespan failed); PortInUse for a busy viser port."""
+    import uvicorn
+
+    from p3dx_web.app import create_app
+    from p3dx_web.serving import bound_port, uvicorn_config
+
     app = create_app(settings)
     server = uvicorn.Server(uvicorn_config(app, settings))
     # A start-up error we explain in one line (a busy viser port) is not also a traceback.
@@ -155,8 +209,13 @@ async def serve(settings: Settings) -> bool:
     task = asyncio.create_task(_serve_until_exit(server))
     while not server.started and not task.done():
         await asyncio.sleep(0.02)
-    if server.started:
-        print(ready_line(settings, bound_port(server)), flush=True)
+    port = bound_port(server) if server.started and not server.should_exit else None
+    if port is not None:  # None: Ctrl-C came while it started (it is stopping)
+        from p3dx_web.core.addresses import reachable_hosts
+
+        hosts = reachable_hosts(settings.host)
+        print(ready_line(settings, port, hosts, **_started_extras(app)), flush=True)
+        _show_qr(settings, dashboard_urls(settings, port, hosts)[0])
     await task
     if app.state.startup_error is not None:
         raise app.state.startup_error
@@ -175,30 +234,62 @@ def _exit_cleanly(signum: int, frame: object) -> None:
 
 
 def _recording_problem(settings: Settings) -> str | None:
-    """Why --record or --replay cannot work (extra missing, unreadable file), else None."""
-    if not (settings.record or settings.replay is not None):
+    """Why --replay cannot work (an unreadable file), else None."""
+    if settings.replay is None:
         return None
+    from p3dx_web.recording.replay import ReplayError, check
+
     try:
-        from p3dx_web.recording.replay import ReplayError, check
-    except ImportError:
-        return "recording and replay need the record extra: pip install 'p3dx-web[record]'"
-    if settings.replay is not None:
-        try:
-            check(settings.replay)
-        except ReplayError as exc:
-            return f"cannot replay {settings.replay}: {exc}"
+        check(settings.replay)
+    except ReplayError as exc:
+        return f"cannot replay {settings.replay}: {exc}"
     return None
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: exit 2 on bad settings, profile or a busy port, 1 if the server could not
-    start otherwise."""
+    """Entry point: exit 2 on bad settings, profile, port or board, 1 if the server could not
+    start otherwise; Ctrl-C at any moment is one line and exit 0."""
+    args = sys.argv[1:] if argv is None else list(argv)
     try:
-        settings = settings_from_args(argv)
+        if args[:1] == ["udev-rule"]:
+            from p3dx_web.startup.commands import udev_rule
+            return udev_rule(args[1:])
+        if "--list-ports" in args:
+            from p3dx_web.startup.commands import list_ports
+            build_parser().parse_args(args)  # --help, unknown flags: as everywhere
+            return list_ports()
+        return _main(args)
+    except KeyboardInterrupt:
+        print(STOPPED, file=sys.stderr, flush=True)
+        return 0
+
+
+def _main(args: list[str]) -> int:
+    from pydantic import ValidationError
+
+    from p3dx_web.control.profile import (
+        ProfileError,
+        check_demo_profile,
+        load_error_model,
+        load_requests,
+    )
+    from p3dx_web.core.addresses import PortInUse, check_port_free
+    from p3dx_web.core.logs import configure_logging
+    from p3dx_web.core.settings import Settings
+    from p3dx_web.link.ports import PortProblem
+    from p3dx_web.ros2.environment import INSTALL_HINT as ROS2_HINT
+    from p3dx_web.ros2.environment import available as ros2_available
+    from p3dx_web.startup.commands import resolve_serial
+    from p3dx_web.startup.messages import settings_error
+
+    given = {name for name in vars(build_parser().parse_args(args))}
+    try:
+        settings = settings_from_args(args)
     except ValidationError as exc:
-        messages = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'settings'}: {e['msg']}"
-                             for e in exc.errors())
-        print(f"p3dx-web: bad settings: {messages}", file=sys.stderr)
+        print(f"p3dx-web: {settings_error(exc, Settings, given)}", file=sys.stderr)
+        return 2
+    except UsageError as exc:
+        print(f"p3dx-web: {exc}", file=sys.stderr)
         return 2
     configure_logging(settings.log_level.upper())
     problem = _recording_problem(settings)
@@ -221,10 +312,13 @@ def main(argv: list[str] | None = None) -> int:
         if settings.foxglove:
             check_port_free(settings.host, settings.foxglove_port,
                             "--foxglove-port (or --no-foxglove)")
+        if not settings.demo and settings.replay is None:
+            settings = settings.model_copy(update={"serial": resolve_serial(settings)})
         started = asyncio.run(serve(settings))
-    except (ProfileError, PortInUse) as exc:
+    except (ProfileError, PortInUse, PortProblem) as exc:
         print(f"p3dx-web: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        print(STOPPED, file=sys.stderr, flush=True)
         return 0
     return 0 if started else 1

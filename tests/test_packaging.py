@@ -26,7 +26,8 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("protocol", "emulator", "p3dx_web")
 SCRIPTS = {"p3dx-web": "p3dx_web.cli:main", "p3dx-emulator": "emulator.cli:main"}
-RUNTIME_DEPENDENCIES = ("fastapi", "uvicorn", "pyserial", "viser", "numpy")
+RUNTIME_DEPENDENCIES = ("fastapi", "uvicorn", "pyserial", "viser", "numpy", "mcap",
+                        "foxglove-sdk", "segno")
 NOT_SOURCE = shutil.ignore_patterns(
     ".git", ".venv", "__pycache__", "*.pyc", ".*_cache", ".hypothesis", "build", "dist", "out"
 )

@@ -12,7 +12,7 @@ from pydantic import ValidationError
 from emulator.robot_profile import DEMO_PROFILE_PATH, load_profile
 from p3dx_web.core.schemas import LedConfig, PidConfig, RobotConfig
 from p3dx_web.odometry.reckoner import ErrorModel
-from protocol import Request
+from protocol import ConfigLed, ConfigRobot, PidConstants, Request
 
 __all__ = ["DEMO_PROFILE_PATH", "ProfileError", "check_demo_profile", "load_emulator_values",
            "load_error_model", "load_requests"]
@@ -22,16 +22,73 @@ class ProfileError(ValueError):
     """A profile file is missing, malformed, or holds values the firmware would refuse."""
 
 
+TABLES: dict[str, type] = {"robot": ConfigRobot, "pid.left": PidConstants,
+                           "pid.right": PidConstants, "pid.cross": PidConstants,
+                           "led": ConfigLed}
+"""Each table a profile needs, with the firmware message whose fields it holds."""
+EXAMPLE = "emulator/profiles/demo.toml is a complete one"
+
+
 def load_requests(path: str | Path) -> list[Request]:
     """The Config_Robot, Config_PID, Config_LED requests of a profile; ProfileError if bad."""
+    check_tables(path)
     try:
         profile = load_profile(path)
         robot = RobotConfig.model_validate(RobotConfig.of(profile.robot).model_dump())
         pid = PidConfig.model_validate(PidConfig.of(profile.pid).model_dump())
         led = LedConfig.model_validate(LedConfig.of(profile.led).model_dump())
-    except (OSError, ValueError, TypeError, ValidationError) as exc:
+    except ValidationError as exc:
+        raise ProfileError(f"profile {path}: {_value_problem(exc)}") from exc
+    except (OSError, ValueError, TypeError) as exc:
         raise ProfileError(f"profile {path}: {exc}") from exc
     return [robot.to_message(), pid.to_message(), led.to_message()]
+
+
+def check_tables(path: str | Path) -> None:
+    """ProfileError naming the table and key when one is missing, unknown or not a table."""
+    try:
+        with open(path, "rb") as handle:
+            data = tomllib.load(handle)
+    except OSError as exc:
+        raise ProfileError(f"profile {path}: cannot read it ({exc.strerror or exc})") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ProfileError(f"profile {path} is not valid TOML: {exc}") from exc
+    for name, kind in TABLES.items():
+        table: Any = data
+        for part in name.split("."):
+            table = table.get(part) if isinstance(table, dict) else None
+        message = {ConfigRobot: "Config_Robot", ConfigLed: "Config_LED"}.get(
+            kind, "Config_PID's gains")
+        needed = [f.name for f in fields(kind)]
+        if not isinstance(table, dict):
+            raise ProfileError(f"profile {path}: no [{name}] table: a profile holds the whole "
+                               f"{message} the board is sent ({', '.join(needed)}); {EXAMPLE}")
+        missing = [key for key in needed if key not in table]
+        unknown = sorted(set(table) - set(needed))
+        if unknown:
+            raise ProfileError(f"profile {path}: [{name}] has no key {', '.join(unknown)}; "
+                               f"its keys are {', '.join(needed)} (the firmware's names)")
+        if missing:
+            raise ProfileError(f"profile {path}: [{name}] is missing {', '.join(missing)}: the "
+                               f"board takes {message} whole, so every key is needed; {EXAMPLE}")
+
+
+def _value_problem(exc: ValidationError) -> str:
+    """A schema's refusal as '[table] key = value: why' (the first one)."""
+    error = exc.errors()[0]
+    table = {"RobotConfig": "robot", "PidConfig": "pid", "LedConfig": "led"}.get(
+        exc.title, exc.title)
+    loc = [str(part) for part in error["loc"]]
+    if table == "pid" and len(loc) > 1:
+        table, loc = f"pid.{loc[0]}", loc[1:]
+    key = ".".join(loc)
+    where = f"[{table}] {key} = {error.get('input')!r}" if key else f"[{table}]"
+    ctx = error.get("ctx") or {}
+    bounds = {"greater_than": "above", "greater_than_equal": "at least", "less_than": "below",
+              "less_than_equal": "at most"}
+    if error["type"] in bounds and ctx:
+        return f"{where}: must be {bounds[error['type']]} {next(iter(ctx.values()))}"
+    return f"{where}: {str(error['msg']).removeprefix('Value error, ')}"
 
 
 def _table(path: str | Path, name: str) -> dict[str, Any]:

@@ -29,12 +29,18 @@ def configure_logging(level: int | str = logging.INFO) -> None:
 
 def os_reason(exc: BaseException) -> str:
     """What the OS said, in words a user can act on (the dialout hint for EACCES)."""
+    reason = getattr(exc, "reason", None)
+    if isinstance(reason, str):
+        return reason  # already one line in the user's words (link/ports.py)
     code = getattr(exc, "errno", None)
     if not isinstance(code, int):
         match = _ERRNO_IN_TEXT.search(str(exc))
         code = int(match.group(1)) if match else None
     if code == errno.EACCES:
-        return "Permission denied — is the user in the `dialout` group?"
+        return ("permission denied: add yourself to the dialout group "
+                "(`sudo usermod -aG dialout $USER`), then log in again")
+    if code in (errno.EBUSY, errno.EWOULDBLOCK):
+        return "the port is in use by another program"
     if code is not None:
         return os.strerror(code)
     return str(exc) or type(exc).__name__

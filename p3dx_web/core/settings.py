@@ -24,7 +24,11 @@ class Settings(BaseSettings):
 
     model_config = SettingsConfigDict(env_prefix="P3DX_", extra="forbid")
 
-    serial: str = "/dev/ttyACM0"
+    serial: str = "auto"
+    """A device, a pyserial URL (socket://HOST:PORT), or "auto": the one board found by its
+    USB id (the CLI resolves it; `link/ports.py`)."""
+    wait: bool = False
+    """With serial "auto": wait for the board to appear instead of stopping at start-up."""
     demo: bool = False
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=0, le=65535)
@@ -44,8 +48,9 @@ class Settings(BaseSettings):
     `firmware` says (stock: yes, fixed: no)."""
     command_timeout: float = Field(0.5, gt=0.0, le=10.0, allow_inf_nan=False)
     transaction_timeout: float = Field(0.05, gt=0.0, le=1.0, allow_inf_nan=False)
-    max_linear: float = Field(0.75, gt=0.0, allow_inf_nan=False)
-    max_angular: float = Field(2.0, gt=0.0, allow_inf_nan=False)
+    max_linear: float = Field(0.75, gt=0.0, le=HARDWARE_MAX_LINEAR, allow_inf_nan=False)
+    """Limits the robot cannot reach are refused (a typo here must not become a wild robot)."""
+    max_angular: float = Field(2.0, gt=0.0, le=HARDWARE_MAX_ANGULAR, allow_inf_nan=False)
     max_linear_accel: float = Field(1.0, gt=0.0, allow_inf_nan=False)
     max_angular_accel: float = Field(3.0, gt=0.0, allow_inf_nan=False)
     log_level: Literal["debug", "info", "warning", "error"] = "info"
@@ -53,7 +58,7 @@ class Settings(BaseSettings):
     private: bool = False
     allow_origin: list[str] = Field(default_factory=list)
     foxglove: bool = True
-    """Serve Foxglove live on foxglove_port (needs the record extra: foxglove-sdk)."""
+    """Serve Foxglove live on foxglove_port (foxglove-sdk, a default dependency)."""
     foxglove_port: int = Field(8765, ge=0, le=65535)
     foxglove_control: bool = False
     """Let allowed Foxglove connections drive, call services and set parameters."""
@@ -80,21 +85,11 @@ class Settings(BaseSettings):
         return self.firmware == "stock"
 
     @model_validator(mode="after")
-    def _within_hardware(self) -> Self:
-        """Refuse limits the robot cannot reach (a typo here must not become a wild robot)."""
-        if self.max_linear > HARDWARE_MAX_LINEAR:
-            raise ValueError(
-                f"max_linear {self.max_linear} m/s is above the Pioneer-3DX's "
-                f"{HARDWARE_MAX_LINEAR} m/s"
-            )
-        if self.max_angular > HARDWARE_MAX_ANGULAR:
-            raise ValueError(
-                f"max_angular {self.max_angular} rad/s is above the Pioneer-3DX's "
-                f"{HARDWARE_MAX_ANGULAR} rad/s"
-            )
+    def _consistent(self) -> Self:
+        """Refuse settings that contradict each other."""
         if self.record_quota_bytes < self.record_max_bytes:
             raise ValueError(
-                f"record_quota_bytes {self.record_quota_bytes} is below record_max_bytes "
-                f"{self.record_max_bytes}: one file would not fit"
+                f"P3DX_RECORD_QUOTA_BYTES {self.record_quota_bytes} is below "
+                f"P3DX_RECORD_MAX_BYTES {self.record_max_bytes}: one file would not fit"
             )
         return self

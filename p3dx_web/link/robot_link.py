@@ -31,6 +31,7 @@ import serial
 
 from p3dx_web.core.logs import RepeatLimiter, os_reason
 from p3dx_web.core.types import Twist
+from p3dx_web.link import ports
 from p3dx_web.link.queue import Job, LinkQueue, fail
 from p3dx_web.link.wire import FramedPort, LinkClosed, LinkError, LinkEvent, LinkStats, LinkTimeout
 from p3dx_web.safety.followups import Followups, send_retrying
@@ -198,7 +199,7 @@ class RobotLink:
 
     def _open(self) -> bool:
         try:
-            port = serial.serial_for_url(
+            port = ports.open_port(  # exclusively: one program owns the port
                 self.url, baudrate=self._baudrate, timeout=0.005, write_timeout=1.0
             )
         except (serial.SerialException, OSError, ValueError) as exc:
@@ -207,6 +208,12 @@ class RobotLink:
                               self.url, os_reason(exc))
             return False
         self._repeats.forget("open")
+        early = ports.take_early_bytes(port)  # before our first frame: not ours (a prober?)
+        if early:
+            self.stats.early_bytes += early
+            log.warning("%d bytes were waiting on %s before the server's first frame: another "
+                        "program (ModemManager?) talked to the board; see the udev rule "
+                        "(`p3dx-web udev-rule`)", early, self.url)
         self._wire = FramedPort(port, crc=self._crc, timeout=self._timeout, stats=self.stats,
                                 on_event=self._on_unsolicited, tap=self._on_wire)
         self.last_error = None

@@ -99,6 +99,9 @@ class LinkStats:
     """STALL_TIMEOUTS or more timeouts in a row, nothing heard since."""
     reconnects: int = 0
     open_failures: int = 0
+    early_bytes: int = 0
+    """Bytes found waiting on the port when it was opened, before the server's first frame:
+    not answers to us (a prober such as ModemManager was talking to the board)."""
     rtt_ms: float | None = None
 
 

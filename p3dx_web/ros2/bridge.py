@@ -79,6 +79,7 @@ class Ros2Bridge:
             sys.executable, "-m", "p3dx_web.ros2.node", *(["--ros-args", *args] if args else []),
             stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
             env=node_environment(os.environ, self.settings.ros2_domain_id),
+            process_group=0,  # the terminal's Ctrl-C is the server's: it stops the node itself
         )
         self._write({"t": "hello", "config": self._config()})
         self._tasks = [asyncio.create_task(self._read(), name="p3dx-ros2-read"),

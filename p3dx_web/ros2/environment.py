@@ -20,7 +20,8 @@ from pathlib import Path
 RMW = "rmw_fastrtps_cpp"
 DISCOVERY_DEFAULT = "LOCALHOST"
 BOOTSTRAP_GUARD = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
-INSTALL_HINT = 'the ROS 2 bridge needs the ros2 extra: pip install "p3dx-web[ros2]"'
+INSTALL_HINT = ('the ROS 2 bridge needs the ros2 extra: .venv/bin/pip install -e ".[ros2]" '
+                "(in the repository's folder)")
 
 
 def available() -> bool:

@@ -48,7 +48,7 @@ def test_ros2_without_the_extra_is_refused_with_how_to_install_it() -> None:
     result = subprocess.run([sys.executable, "-c", WITHOUT_THE_EXTRA], capture_output=True,
                             text=True, timeout=120)
     assert result.returncode == 2
-    assert 'pip install "p3dx-web[ros2]"' in result.stderr
+    assert '.venv/bin/pip install -e ".[ros2]"' in result.stderr
 
 
 def test_node_environment_defaults_to_local_discovery_and_fast_dds() -> None:

@@ -60,7 +60,8 @@ def test_a_missing_port_is_logged_with_the_os_reason_once(tmp_path: Path) -> Non
 
 def test_permission_denied_names_the_dialout_group() -> None:
     exc = serial.SerialException(errno.EACCES, "could not open port /dev/ttyACM0: denied")
-    assert os_reason(exc) == "Permission denied — is the user in the `dialout` group?"
+    assert os_reason(exc) == ("permission denied: add yourself to the dialout group "
+                              "(`sudo usermod -aG dialout $USER`), then log in again")
     wrapped = serial.SerialException("could not open port: [Errno 2] No such file")
     assert os_reason(wrapped) == "No such file or directory"
 

@@ -23,7 +23,9 @@ class RecordingRequest(Strict):
 def _service(request: Request) -> Any:
     service = getattr(request.app.state, "recording", None)
     if service is None:
-        raise HTTPException(503, "recording needs the record extra: pip install 'p3dx-web[record]'")
+        raise HTTPException(503, "recording needs mcap and foxglove-sdk, which the install "
+                                 "brings: .venv/bin/pip install -e . (in the repository's "
+                                 "folder)")
     return service
 
 
@@ -34,7 +36,7 @@ async def recording_status(request: Request) -> dict[str, Any]:
 
 
 @router.post("/recording", responses={409: {"description": "replaying"},
-                                      503: {"description": "record extra missing"}})
+                                      503: {"description": "mcap or foxglove-sdk missing"}})
 async def set_recording(body: RecordingRequest, request: Request) -> dict[str, Any]:
     """Start or stop recording; answers the new status."""
     if getattr(request.app.state, "replay", None) is not None:
