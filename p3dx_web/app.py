@@ -246,8 +246,8 @@ async def _start_replay(app: FastAPI, settings: Settings,
 
 async def _start_recording(app: FastAPI, settings: Settings, controller: RobotController,
                            stack: contextlib.AsyncExitStack) -> None:
-    """Recording to MCAP (issue 16), when mcap is installed (a default dependency); it stops after the
-    link, so the shutdown's zero is in the file."""
+    """Recording to MCAP (issue 16), when mcap is installed (a default dependency); it stops
+    after the link, so the shutdown's zero is in the file."""
     app.state.recording = None
     try:
         from p3dx_web.recording.service import install

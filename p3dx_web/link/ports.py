@@ -10,8 +10,12 @@ program holds it instead of driving the same robot.
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import fcntl
 import os
+import termios
+import tty
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -169,13 +173,38 @@ def check_free(url: str) -> None:
     port.close()
 
 
-def take_early_bytes(port: Any) -> int:
-    """Read and drop what is waiting on a port just opened (before our first frame); count.
+def open_counting(url: str, **options: Any) -> tuple[Any, int]:
+    """open_port(url, **options), and how many bytes were waiting on it before (dropped).
 
     Bytes there were not asked for by this server: a prober (ModemManager's AT commands
-    drawing answers from the board) or another program was talking to it."""
+    drawing answers from the board) or another program was talking to it. pyserial drops
+    the input on open, so they are read first, under the same lock."""
+    early = _drop_waiting(url) if "://" not in url else 0
+    return open_port(url, **options), early
+
+
+def _drop_waiting(device: str) -> int:
+    """Read what waits on device (locked as pyserial locks it), return how many bytes."""
     try:
-        waiting = int(port.in_waiting)
-        return len(port.read(waiting)) if waiting else 0
-    except (serial.SerialException, OSError, AttributeError, NotImplementedError):
-        return 0
+        fd = os.open(device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    except OSError:
+        return 0  # open_port says why
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return 0  # taken: open_port says by whom
+    count = 0
+    with contextlib.suppress(termios.error, OSError):
+        tty.setraw(fd)  # a line discipline left canonical would hide a partial line
+    try:
+        while True:
+            chunk = os.read(fd, 4096)
+            if not chunk:
+                break
+            count += len(chunk)
+    except OSError:
+        pass  # nothing more (EAGAIN), or not a readable device
+    finally:
+        os.close(fd)  # the lock goes with it
+    return count

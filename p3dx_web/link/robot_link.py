@@ -199,7 +199,7 @@ class RobotLink:
 
     def _open(self) -> bool:
         try:
-            port = ports.open_port(  # exclusively: one program owns the port
+            port, early = ports.open_counting(  # exclusively: one program owns the port
                 self.url, baudrate=self._baudrate, timeout=0.005, write_timeout=1.0
             )
         except (serial.SerialException, OSError, ValueError) as exc:
@@ -208,8 +208,7 @@ class RobotLink:
                               self.url, os_reason(exc))
             return False
         self._repeats.forget("open")
-        early = ports.take_early_bytes(port)  # before our first frame: not ours (a prober?)
-        if early:
+        if early:  # bytes before our first frame: not ours (a prober?)
             self.stats.early_bytes += early
             log.warning("%d bytes were waiting on %s before the server's first frame: another "
                         "program (ModemManager?) talked to the board; see the udev rule "
