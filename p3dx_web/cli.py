@@ -15,7 +15,6 @@ if TYPE_CHECKING:  # the heavy imports happen inside main(), where Ctrl-C is one
 
     from p3dx_web.core.settings import Settings
 
-log = logging.getLogger("p3dx_web.cli")
 STOPPED = "p3dx-web: stopped (Ctrl-C)"
 
 
@@ -181,15 +180,14 @@ def _started_extras(app: Any) -> dict[str, str | None]:
 
 
 def _show_qr(settings: Settings, url: str) -> None:
-    """The dashboard URL as a QR code, on stdout and in the log, when a phone may open it."""
+    """The dashboard URL as a QR code when a phone may open it: on stdout, under the ready
+    line (as a service, stdout is the journal: `journalctl -u p3dx-web` shows it too)."""
     from p3dx_web.core.access import is_loopback_host
     from p3dx_web.startup.qr import qr_text
 
     if is_loopback_host(settings.host) or "://127." in url or "://[::1]" in url:
         return
-    code = qr_text(url)
-    print(code, flush=True)
-    log.info("the dashboard for a phone on this network, %s:\n%s", url, code)
+    print(f"p3dx-web: for a phone on this network, scan:\n{qr_text(url)}", flush=True)
 
 
 async def serve(settings: Settings) -> bool:
@@ -209,7 +207,7 @@ async def serve(settings: Settings) -> bool:
     task = asyncio.create_task(_serve_until_exit(server))
     while not server.started and not task.done():
         await asyncio.sleep(0.02)
-    port = bound_port(server) if server.started and not server.should_exit else None
+    port = _serving_port(server, bound_port)
     if port is not None:  # None: Ctrl-C came while it started (it is stopping)
         from p3dx_web.core.addresses import reachable_hosts
 
@@ -220,6 +218,18 @@ async def serve(settings: Settings) -> bool:
     if app.state.startup_error is not None:
         raise app.state.startup_error
     return bool(server.started)
+
+
+def _serving_port(server: uvicorn.Server, bound_port: Any) -> int | None:
+    """The port a started server listens on, or None once it is stopping (its sockets may
+    be closed already: a Ctrl-C during start-up)."""
+    if not server.started or server.should_exit:
+        return None
+    try:
+        port: int = bound_port(server)
+    except IndexError:
+        return None
+    return port
 
 
 async def _serve_until_exit(server: uvicorn.Server) -> None:
