@@ -26,7 +26,7 @@ def rule_text() -> str:
         "# p3dx-web: the Pioneer-3DX's NUCLEO-F767ZI (its ST-LINK's virtual COM port).",
         f"# /dev/{DEVICE_NAME} whatever ttyACM number it gets, group dialout, mode 0660, and",
         "# ModemManager does not probe it (its AT commands would misalign the board).",
-        f"# Install: sudo p3dx-web udev-rule --install   (writes {RULES_PATH})",
+        f"# Install: sudo .venv/bin/p3dx-web udev-rule --install   (writes {RULES_PATH})",
     ]
     for product in ST_LINK_PRODUCTS:
         lines.append(
@@ -49,7 +49,7 @@ def install(path: Path = RULES_PATH) -> list[str]:
         path.write_text(rule_text())
     except PermissionError:
         raise InstallError(f"cannot write {path}: permission denied; run it as root "
-                           "(sudo p3dx-web udev-rule --install)") from None
+                           "(sudo .venv/bin/p3dx-web udev-rule --install)") from None
     except OSError as exc:
         raise InstallError(f"cannot write {path}: {exc.strerror or exc}") from None
     done = [f"wrote {path}"]
