@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import argparse
-import asyncio
-import contextlib
-import logging
 import signal
 import sys
 from typing import TYPE_CHECKING, Any
 
-if TYPE_CHECKING:  # the heavy imports happen inside main(), where Ctrl-C is one line
+if TYPE_CHECKING:  # every other import happens inside main(), where Ctrl-C is one line
+    import argparse
+
     import uvicorn
 
     from p3dx_web.core.settings import Settings
@@ -20,6 +18,8 @@ STOPPED = "p3dx-web: stopped (Ctrl-C)"
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface; every flag left out keeps the env/default value."""
+    import argparse
+
     parser = argparse.ArgumentParser(
         prog="p3dx-web", argument_default=argparse.SUPPRESS,
         description="The Pioneer-3DX web dashboard and teleoperation server: drive the robot\n"
@@ -194,6 +194,9 @@ async def serve(settings: Settings) -> bool:
     """Run uvicorn until Ctrl-C/SIGTERM (the lifespan then zeroes the robot and stops all).
 
     Return False if it never started (lifespan failed); PortInUse for a busy viser port."""
+    import asyncio
+    import logging
+
     import uvicorn
 
     from p3dx_web.app import create_app
@@ -234,6 +237,8 @@ def _serving_port(server: uvicorn.Server, bound_port: Any) -> int | None:
 
 async def _serve_until_exit(server: uvicorn.Server) -> None:
     """server.serve(), with uvicorn's SystemExit on a failed start turned into a return."""
+    import contextlib
+
     with contextlib.suppress(SystemExit):
         await server.serve()
 
@@ -261,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     start otherwise; Ctrl-C at any moment is one line and exit 0."""
     args = sys.argv[1:] if argv is None else list(argv)
     try:
+        _import_deferring_ctrl_c()
         if args[:1] == ["udev-rule"]:
             from p3dx_web.startup.commands import udev_rule
             return udev_rule(args[1:])
@@ -274,7 +280,35 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
 
+HEAVY_MODULES = ("pydantic", "pydantic_settings", "uvicorn", "serial", "segno",
+                 "p3dx_web.app", "p3dx_web.serving", "p3dx_web.control.profile",
+                 "p3dx_web.startup.commands", "p3dx_web.startup.messages")
+"""Imported before anything else, with Ctrl-C held back: an interrupt inside an extension's
+initialisation (pydantic-core's) aborts the interpreter instead of raising."""
+
+
+def _import_deferring_ctrl_c() -> None:
+    """Import HEAVY_MODULES with SIGINT held until they are in; then KeyboardInterrupt if one
+    came meanwhile."""
+    import importlib
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+    came: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: came.append(signum))
+    try:
+        for name in HEAVY_MODULES:
+            importlib.import_module(name)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if came:
+        raise KeyboardInterrupt
+
+
 def _main(args: list[str]) -> int:
+    import asyncio
+
     from pydantic import ValidationError
 
     from p3dx_web.control.profile import (

@@ -196,7 +196,7 @@ def _drop_waiting(device: str) -> int:
         return 0  # taken: open_port says by whom
     count = 0
     with contextlib.suppress(termios.error, OSError):
-        tty.setraw(fd)  # a line discipline left canonical would hide a partial line
+        tty.setraw(fd, termios.TCSANOW)  # canonical would hide a partial line; no flush
     try:
         while True:
             chunk = os.read(fd, 4096)

@@ -115,3 +115,13 @@ def test_a_tcp_url_is_not_locked() -> None:
     with pytest.raises(serial.SerialException) as refused:
         ports.open_port("socket://127.0.0.1:1", timeout=0.01)
     assert not isinstance(refused.value, ports.PortBusy)
+
+
+def test_permission_denied_is_the_dialout_line() -> None:
+    """EACCES as pyserial raises it (root is never refused here, so the error is built)."""
+    refused = serial.SerialException(errno.EACCES, "could not open port /dev/ttyACM0: [Errno "
+                                                   "13] Permission denied: '/dev/ttyACM0'")
+    problem = ports.classify("/dev/ttyACM0", refused)
+    assert isinstance(problem, ports.PortDenied)
+    assert str(problem) == ("cannot open /dev/ttyACM0: permission denied; add yourself to the "
+                            "dialout group (`sudo usermod -aG dialout $USER`), then log in again")
