@@ -1,1 +1,1 @@
-"""Recording to MCAP (the `record` extra: `mcap`, `foxglove-sdk`): channels, writer, recorder."""
+"""Recording to MCAP (`mcap`, `foxglove-sdk`: default dependencies): channels, writer, recorder."""

@@ -1,4 +1,4 @@
-"""Recording endpoints: start/stop, list, download (the `record` extra must be installed)."""
+"""Recording endpoints: start/stop, list, download (mcap and foxglove-sdk, default dependencies)."""
 
 from __future__ import annotations
 
