@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import tomllib
+import warnings
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -33,10 +34,12 @@ def load_requests(path: str | Path) -> list[Request]:
     """The Config_Robot, Config_PID, Config_LED requests of a profile; ProfileError if bad."""
     check_tables(path)
     try:
-        profile = load_profile(path)
-        robot = RobotConfig.model_validate(RobotConfig.of(profile.robot).model_dump())
-        pid = PidConfig.model_validate(PidConfig.of(profile.pid).model_dump())
-        led = LedConfig.model_validate(LedConfig.of(profile.led).model_dump())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # pydantic's serializer warning on a bad value
+            profile = load_profile(path)
+            robot = RobotConfig.model_validate(RobotConfig.of(profile.robot).model_dump())
+            pid = PidConfig.model_validate(PidConfig.of(profile.pid).model_dump())
+            led = LedConfig.model_validate(LedConfig.of(profile.led).model_dump())
     except ValidationError as exc:
         raise ProfileError(f"profile {path}: {_value_problem(exc)}") from exc
     except (OSError, ValueError, TypeError) as exc:
@@ -73,6 +76,19 @@ def check_tables(path: str | Path) -> None:
                                f"board takes {message} whole, so every key is needed; {EXAMPLE}")
 
 
+KEY_MEANING = {
+    "baseline": "m between the wheels: the board's odometry and wheel speeds divide by it",
+    "wheel_circumference_left": "m the left wheel rolls per turn",
+    "wheel_circumference_right": "m the right wheel rolls per turn",
+    "ticks_per_revolution_left": "encoder counts per left wheel turn; the stock board counts ×2",
+    "ticks_per_revolution_right": "encoder counts per right wheel turn; the stock board counts "
+                                  "×4",
+    "voltage_red": "V", "voltage_orange": "V", "voltage_hysteresis": "V",
+    "update_period": "ms between two LED updates",
+}
+"""What a profile key is, said after a refused value."""
+
+
 def _value_problem(exc: ValidationError) -> str:
     """A schema's refusal as '[table] key = value: why' (the first one)."""
     error = exc.errors()[0]
@@ -86,9 +102,16 @@ def _value_problem(exc: ValidationError) -> str:
     ctx = error.get("ctx") or {}
     bounds = {"greater_than": "above", "greater_than_equal": "at least", "less_than": "below",
               "less_than_equal": "at most"}
+    meaning = KEY_MEANING.get(loc[-1] if loc else "")
+    why = f" ({meaning})" if meaning else ""
     if error["type"] in bounds and ctx:
-        return f"{where}: must be {bounds[error['type']]} {next(iter(ctx.values()))}"
-    return f"{where}: {str(error['msg']).removeprefix('Value error, ')}"
+        bound = next(iter(ctx.values()))
+        if error["type"] == "greater_than_equal" and 0 < bound < 1e-30:  # float32's least
+            return f"{where}: must be above 0{why}"
+        return f"{where}: must be {bounds[error['type']]} {bound:g}{why}"
+    if error["type"].startswith("int_"):
+        return f"{where}: must be a whole number{why}"
+    return f"{where}: {str(error['msg']).removeprefix('Value error, ')}{why}"
 
 
 def _table(path: str | Path, name: str) -> dict[str, Any]:

@@ -68,7 +68,11 @@ def test_an_unknown_flag_is_refused() -> None:
     ("[robot]\nbaselin = 0.3\n", "[robot] has no key baselin; its keys are baseline"),
     ("[robot\n", "is not valid TOML"),
     (DEMO_PROFILE_PATH.read_text().replace("baseline = 0.33", "baseline = -0.33"),
-     "[robot] baseline = -0.33: must be above 0"),
+     "[robot] baseline = -0.33: must be above 0 (m between the wheels"),
+    (DEMO_PROFILE_PATH.read_text().replace("= 38300", "= 1.5"),
+     "[robot] ticks_per_revolution_left = 1.5: must be a whole number (encoder counts"),
+    (DEMO_PROFILE_PATH.read_text().replace("voltage_red = 11.5", "voltage_red = 0.0"),
+     "[led] voltage_red = 0.0: must be above 0 (V)"),
     (DEMO_PROFILE_PATH.read_text().replace("[pid.cross]", "[pid.crosss]"),
      "no [pid.cross] table"),
 ])
