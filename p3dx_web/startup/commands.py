@@ -28,6 +28,10 @@ def resolve_serial(settings: Settings, comports: ports.Comports | None = None) -
         url = _find_board(settings.wait, comports or ports.list_ports.comports)
     if "://" not in url:
         ports.check_free(url)
+        others = ports.holders(url)  # programs that do not lock it (a terminal, a prober)
+        if others:
+            log.warning("%s is also open in %s: what it reads, the server does not get",
+                        url, ", ".join(others))
     return url
 
 

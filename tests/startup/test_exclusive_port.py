@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import logging
 import os
 import struct
 import subprocess
@@ -18,7 +19,9 @@ import serial
 
 from emulator import Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty
+from p3dx_web.core.settings import Settings
 from p3dx_web.link import ports
+from p3dx_web.startup.commands import resolve_serial
 from tests.waiting import wait_for
 from tests.web.conftest import running_client, server_settings
 
@@ -125,3 +128,27 @@ def test_permission_denied_is_the_dialout_line() -> None:
     assert isinstance(problem, ports.PortDenied)
     assert str(problem) == ("cannot open /dev/ttyACM0: permission denied; add yourself to the "
                             "dialout group (`sudo usermod -aG dialout $USER`), then log in again")
+
+
+def test_a_program_holding_the_port_without_a_lock_is_named(
+        board: EmulatorHandle, caplog: pytest.LogCaptureFixture) -> None:
+    """A serial terminal takes no lock: the port opens, and the log names who else has it."""
+    mine = os.open(board.url, os.O_RDWR | os.O_NOCTTY)
+    try:
+        assert ports.holders(board.url) == []  # this process is left out of its own look
+    finally:
+        os.close(mine)
+    opener = (f"import os, sys; os.open({board.url!r}, os.O_RDWR | os.O_NOCTTY); "
+              "print('open', flush=True); sys.stdin.read()")
+    child = subprocess.Popen([sys.executable, "-c", opener], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True)
+    logger = logging.getLogger("p3dx_web.startup")
+    logger.addHandler(caplog.handler)  # p3dx_web's own handler may stop propagation
+    try:
+        assert child.stdout is not None and child.stdout.readline() == "open\n"
+        assert resolve_serial(Settings(serial=board.url)) == board.url
+        assert "is also open in" in caplog.text and f"(pid {child.pid})" in caplog.text, \
+            caplog.text
+    finally:
+        logger.removeHandler(caplog.handler)
+        child.communicate("", timeout=10)
