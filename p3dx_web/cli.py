@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from typing import TYPE_CHECKING, Any
@@ -175,6 +176,8 @@ def _started_extras(app: Any) -> dict[str, str | None]:
     service = getattr(state, "recording", None)
     recorder = getattr(service, "recorder", None)
     path = getattr(getattr(recorder, "writer", None), "path", None)
+    if recorder is not None and path is None:  # its thread has not opened the file yet
+        path = f"{service.directory}{os.sep}"
     return {"foxglove": getattr(state, "foxglove_url", None),
             "recording": str(path) if path is not None else None}
 

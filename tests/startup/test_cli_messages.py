@@ -135,5 +135,7 @@ def test_a_real_demo_prints_foxglove_and_recording_in_its_ready_line(tmp_path: P
         rest, _ = process.communicate(timeout=60)
     assert "dashboard at http://127.0.0.1:" in ready
     assert "; Foxglove at ws://127.0.0.1:" in ready
-    assert f"; recording to {tmp_path}/p3dx-" in ready and ready.rstrip().endswith(".mcap")
+    recording = ready.rstrip().partition("; recording to ")[2]
+    assert recording == f"{tmp_path}/" or (recording.startswith(f"{tmp_path}/p3dx-")
+                                           and recording.endswith(".mcap")), ready
     assert "█" not in rest
