@@ -209,6 +209,8 @@ class RobotLink:
         self._repeats.forget("open")
         self._wire = FramedPort(port, crc=self._crc, timeout=self._timeout, stats=self.stats,
                                 on_event=self._on_unsolicited, tap=self._on_wire)
+        self._wire.preempt = self._queue.waiting
+        self._wire.on_answering = self._on_answering
         self.last_error = None
         return True
 
@@ -352,6 +354,13 @@ class RobotLink:
     def _notify_state(self) -> None:
         if self.observer is not None:
             self.observer.on_state()
+
+    def _on_answering(self, answering: bool) -> None:
+        """The board missed an answer, or answers again: say so now (not after the stall)."""
+        if not answering:
+            self._repeats.log(logging.INFO, "silent", "the board on %s did not answer",
+                              self.url)
+        self._notify_state()
 
     def _on_unsolicited(self, frame: Response) -> None:
         event = LinkEvent.of(frame, time.time())

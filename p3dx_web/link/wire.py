@@ -4,20 +4,31 @@ Errors (whose fault): `LinkError` → `LinkClosed` (the port is down or not ther
 HTTP 503) and `LinkTimeout` (the board did not answer in time: remote, HTTP 504).
 
 A request that draws no answer within the timeout is counted and late bytes are drained
-for one more timeout. A lost byte leaves the board's 41-byte receive window misaligned: the
-first sign is a timeout, then every request is answered Error_UART_Crc (protocol.md,
-"Misalignment"). So two CRC-error answers in a row — never a timeout alone, which may just
-be a slow answer — trigger realignment: single filler bytes until one draws an answer, then
-nothing more until that whole answer is in (a byte sent while the board transmits is held over
-and misaligns it by one again). A window off by two or more bytes heals by itself: the board
-answers Error_UART_Crc, then a type-0 Error_UART_Overrun frame (firmware.md item 2), so after
-every Error_UART_Crc answer the port waits a moment for that frame before sending anything.
+for one more timeout; the first one clears `answering` at once (told to `on_answering`), so
+a silent board is reported after one missed answer, not after the stall's three.
+
+Misalignment (docs/firmware.md, the UART): the board answers a 41-byte window when its last
+byte arrives and sends the answer blocking; a byte arriving meanwhile is held and starts the
+next window, a second one overruns, and the board then sends a type-0 Error_UART_Overrun
+frame and re-arms with an empty window. So a window off by two or more bytes heals by itself
+on the next frame (Error_UART_Crc, then the type-0): after every Error_UART_Crc answer the
+port waits about one exchange for that frame. Off by exactly one byte stays so (each frame
+draws Error_UART_Crc, its last byte held over). Two Error_UART_Crc answers in a row with no
+type-0 after them start a realignment: one filler byte makes the window two bytes off, and
+the next frame (the request sent again, or whatever urgent request goes next) heals it as
+above — two exchanges, not forty fillers. A line whose board does not overrun (an unpaced
+emulator) shows it by a second Error_UART_Crc with no type-0: then single fillers follow,
+each waiting about one exchange for the answer that ends it (nothing may be sent until that
+answer is fully in, or its next byte is held over and misaligns the window again).
+
 An answer with a UART error (4–10) means the firmware did nothing, so the request is sent
-again (at most `UART_RETRIES` times). Unsolicited frames — Response{Error_FaultPinTriggered}
-and every type-0 (UART error) frame — are counted, handed to `on_event`, and never taken as
-answers. `STALL_TIMEOUTS` timeouts in a row mark the link stalled (silent board); the first
-answer after a stall may be a stale one from a backlog, so it is not trusted: the line is
-drained until quiet and `recovered` tells the owner to re-learn the mode.
+again (at most `UART_RETRIES` times, plus once after a realignment step); a poll is not sent
+again while `preempt()` says urgent work waits (it goes next, and heals the window itself).
+Unsolicited frames — Response{Error_FaultPinTriggered} and every type-0 (UART error) frame —
+are counted, handed to `on_event`, and never taken as answers. `STALL_TIMEOUTS` timeouts in
+a row mark the link stalled (silent board); the first answer after a stall may be a stale one
+from a backlog, so it is not trusted: the line is drained until quiet and `recovered` tells
+the owner to re-learn the mode.
 """
 
 from __future__ import annotations
@@ -50,17 +61,21 @@ FILLER = b"\x00"
 MAX_FILLERS = 41
 """A misaligned board needs at most 40 (protocol.md); the 41st covers a board that was aligned
 after all (two corrupted requests in a row), which 41 fillers leave aligned again."""
-FILLER_WAIT_MIN = 0.005
-"""s: the shortest wait for the answer a filler may draw (the wait is 2 × RTT, at most the
-transaction timeout); a late answer only costs one more realignment."""
-SELF_HEAL_WAIT = 0.012
-"""s: how long after an Error_UART_Crc answer a type-0 Overrun frame may start (the board sends
-it right after its answer; one frame is 3.56 ms)."""
+WAIT_MIN = 0.002
+"""s: the shortest wait for what a filler or an Error_UART_Crc answer may draw: the answer
+to a filler, or the type-0 Overrun frame after the answer (the wait is about one exchange,
+the smoothed RTT, at most the transaction timeout; a late frame costs one more step)."""
+HEAL_STEPS = 2
+"""Single-filler steps (filler, then a frame that should heal the window) before falling back
+to filler after filler: the second covers a window that was aligned after all (a real CRC
+error twice), which the first filler put one byte off."""
 STALL_TIMEOUTS = 3
 QUIET_DRAIN_MAX = 1.0
 """s: the longest a post-stall drain waits for the line to go quiet."""
 RTT_SMOOTHING = 0.1
 UART_RETRIES = 2
+RESEND_AFTER_REALIGN = 4
+"""At most this many more sends of one request, each after a realignment step or a heal."""
 UART_ERRORS = frozenset(range(int(Result.Error_UART_Crc), int(Result.Error_UART_Overrun) + 1))
 
 
@@ -97,6 +112,8 @@ class LinkStats:
     stalls: int = 0
     stalled: bool = False
     """STALL_TIMEOUTS or more timeouts in a row, nothing heard since."""
+    answering: bool = True
+    """False from the first request that drew no answer until the next answer."""
     reconnects: int = 0
     open_failures: int = 0
     rtt_ms: float | None = None
@@ -140,12 +157,20 @@ class FramedPort:
         self._timeout = timeout
         self.stats = stats
         self.on_event = on_event
+        self.on_answering: Callable[[bool], None] | None = None
+        """Told when `stats.answering` changes (a missed answer: before the drain)."""
+        self.preempt: Callable[[], bool] | None = None
+        """True when urgent work waits: a poll that drew a UART error is not sent again."""
         self.recovered = False
         """Set when an answer ended a stall; the owner clears it after re-learning the mode."""
         self._reader = FrameReader()
         self._status_frame = encode(RunGetStatus(), crc=crc)
         """The poll's frame, encoded once: Run_GetStatus has no fields."""
         self._crc_streak = 0
+        self._heal_steps = 0
+        """Single-filler steps taken in the current realignment (0: none under way)."""
+        self._resend = False
+        """The last Error_UART_Crc answer led to a realignment step or healed the window."""
         self._timeout_streak = 0
         self._reader_crc_base = stats.crc_errors
         self._reader_resync_base = stats.resyncs
@@ -159,9 +184,15 @@ class FramedPort:
     def transact(self, request: Request) -> Response | None:
         """Send request, return its answer (re-sent after UART errors), None after a timeout."""
         answer = self._transact_once(request)
-        for _ in range(UART_RETRIES):
-            if answer is None or int(answer.result) not in UART_ERRORS:
+        retries, extra = UART_RETRIES, RESEND_AFTER_REALIGN
+        while answer is not None and int(answer.result) in UART_ERRORS:
+            if self._resend and extra:  # the window was just realigned: this one is owed
+                retries, extra = max(retries, 1), extra - 1
+            self._resend = False
+            if retries <= 0 or (request.__class__ is RunGetStatus and self.preempt is not None
+                                and self.preempt()):
                 break
+            retries -= 1
             answer = self._transact_once(request)
         return answer
 
@@ -184,9 +215,11 @@ class FramedPort:
             if self._timeout_streak >= STALL_TIMEOUTS and not self.stats.stalled:
                 self.stats.stalled = True
                 self.stats.stalls += 1
+            self._set_answering(False)
             self._drain()
             return None
         self._timeout_streak = 0
+        self._set_answering(True)
         if self.stats.stalled:
             self._drain_until_quiet()  # this answer may belong to a request long gone
             self.stats.stalled = False
@@ -197,21 +230,47 @@ class FramedPort:
         stats.rtt_ms = rtt if previous is None else (
             (1 - RTT_SMOOTHING) * previous + RTT_SMOOTHING * rtt)
         if answer.result == Result.Error_UART_Crc:
-            self.stats.board_crc_errors += 1
-            self._crc_streak += 1
-            if self._healed_itself():
-                self._crc_streak = 0
-            elif self._crc_streak >= 2:
-                self._crc_streak = 0
-                self._realign()
+            self._after_crc_error()
         else:
-            self._crc_streak = 0
+            self._crc_streak = self._heal_steps = 0
         return answer
+
+    def _set_answering(self, answering: bool) -> None:
+        if self.stats.answering is not answering:
+            self.stats.answering = answering
+            if self.on_answering is not None:
+                self.on_answering(answering)
+
+    def _after_crc_error(self) -> None:
+        """An Error_UART_Crc answer: healed by itself, or one realignment step more."""
+        self.stats.board_crc_errors += 1
+        self._crc_streak += 1
+        if self._healed_itself():
+            self._resend = True
+            self._crc_streak = self._heal_steps = 0
+        elif self._heal_steps >= HEAL_STEPS:  # it does not overrun: filler after filler
+            self._resend = True
+            self._crc_streak = self._heal_steps = 0
+            self._fillers_until_answer()
+        elif self._heal_steps or self._crc_streak >= 2:
+            self._resend = True
+            if not self._heal_steps:
+                self.stats.realigns += 1
+                self.stats.last_realign_fillers = 0
+            self._crc_streak = 0
+            self._heal_steps += 1
+            if self._send_filler():  # it completed a window after all: aligned
+                self._heal_steps = 0
+
+    def _exchange_wait(self) -> float:
+        """About one exchange (the smoothed RTT), at least WAIT_MIN, at most the timeout."""
+        rtt = (self.stats.rtt_ms or 1000.0 * self._timeout) / 1000.0
+        return min(self._timeout, max(WAIT_MIN, rtt))
 
     def _healed_itself(self) -> bool:
         """After an Error_UART_Crc answer: did a type-0 Overrun follow (window realigned)?"""
         uart_errors = self.stats.uart_errors
-        deadline = time.monotonic() + min(self._timeout, SELF_HEAL_WAIT)
+        deadline = time.monotonic() + self._exchange_wait()
         while time.monotonic() < deadline or self._reader.pending:
             data = self.port.read(max(1, FRAME_SIZE - self._reader.pending))
             if data:
@@ -221,8 +280,14 @@ class FramedPort:
                 log.warning("unexpected frame after an Error_UART_Crc answer: %s", leftovers)
             if self.stats.uart_errors != uart_errors:
                 self.stats.self_realigns += 1
-                self._repeats.log(logging.INFO, "self", "the board realigned its receive "
-                                  "window by itself (Error_UART_Crc, then a type-0 Overrun)")
+                if self._heal_steps:
+                    self._repeats.log(logging.INFO, "realign", "realigned the board's receive "
+                                      "window with %d filler bytes",
+                                      self.stats.last_realign_fillers)
+                else:
+                    self._repeats.log(logging.INFO, "self", "the board realigned its receive "
+                                      "window by itself (Error_UART_Crc, then a type-0 "
+                                      "Overrun)")
                 return True
             if not data and time.monotonic() >= deadline:
                 break
@@ -284,38 +349,41 @@ class FramedPort:
                 quiet_since = time.monotonic()
         self._reader.clear()
 
-    def _realign(self) -> None:
-        """Send single filler bytes until one draws an answer: the board's window is aligned."""
-        self.stats.realigns += 1
-        port = self.port
-        rtt = (self.stats.rtt_ms or 1000.0 * self._timeout) / 1000.0
-        wait = min(self._timeout, max(FILLER_WAIT_MIN, 2.0 * rtt))
-        tap = self.tap
-        for sent in range(1, MAX_FILLERS + 1):
-            port.write(FILLER)
-            if tap is not None:
-                tap("tx", FILLER)
-            self.stats.fillers += 1
-            self.stats.last_realign_fillers = sent
-            deadline = time.monotonic() + wait
-            while time.monotonic() < deadline:
-                first = port.read(max(1, port.in_waiting))
-                if first:
-                    self._finish_answer(first)
-                    self._repeats.log(logging.INFO, "realign", "realigned the board's receive "
-                                      "window with %d filler bytes", sent)
-                    return
+    def _send_filler(self) -> bool:
+        """One filler byte; True if it drew an answer (read whole: the window is aligned)."""
+        self.port.write(FILLER)
+        if self.tap is not None:
+            self.tap("tx", FILLER)
+        self.stats.fillers += 1
+        self.stats.last_realign_fillers += 1
+        deadline = time.monotonic() + self._exchange_wait()
+        while time.monotonic() < deadline:
+            first = self.port.read(max(1, self.port.in_waiting))
+            if first:
+                self._finish_answer(first)
+                self._repeats.log(logging.INFO, "realign", "realigned the board's receive "
+                                  "window with %d filler bytes",
+                                  self.stats.last_realign_fillers)
+                return True
+        return False
+
+    def _fillers_until_answer(self) -> None:
+        """Single filler bytes until one draws an answer: the board's window is aligned."""
+        for _ in range(MAX_FILLERS):
+            if self._send_filler():
+                return
         self._repeats.log(logging.WARNING, "realign-failed", "%d filler bytes drew no answer: "
                           "the board may be silent", MAX_FILLERS)
 
     def _finish_answer(self, data: bytes) -> None:
-        """Read the rest of the answer a filler drew (nothing may be sent before it is in)."""
+        """Read the rest of the answer a filler drew (nothing may be sent before it is in),
+        and a type-0 frame that may follow it."""
         deadline = time.monotonic() + self._timeout
         while len(data) < FRAME_SIZE and time.monotonic() < deadline:
             data += self.port.read(FRAME_SIZE - len(data))
         if self.tap is not None:
             self.tap("rx", data)
-        time.sleep(min(self._timeout, SELF_HEAL_WAIT))  # a type-0 that might follow it
+        time.sleep(self._exchange_wait())
         if self.port.in_waiting:
             self._absorb(self.port.read(self.port.in_waiting))
         self._reader.clear()

@@ -18,7 +18,9 @@ from tests.web.conftest import controller_of, running_client, sent, server_setti
 
 INJECTIONS: dict[str, tuple[Callable[[EmulatorHandle], Any], int]] = {
     "lost_byte": (lose_one_byte, 1),  # the board holds 40 bytes: one filler completes it
-    "stray_byte": (add_stray_byte, 40),  # the board is one byte ahead: 40 fillers
+    # The board one byte ahead on an unpaced line (no overrun): two single-filler steps, then
+    # filler after filler, 40 in all.
+    "stray_byte": (add_stray_byte, 40),
 }
 
 
@@ -77,9 +79,9 @@ def test_two_or_more_bytes_off_heal_by_themselves_and_the_overrun_is_no_answer()
 
 
 def test_one_byte_ahead_on_a_paced_line_realigns_and_stays_aligned() -> None:
-    """At 115200 baud a byte sent while the board answers is held over and misaligns it by
-    one again (firmware.md item 2): the fillers wait for each whole answer, so one
-    realignment is enough and no CRC error follows it."""
+    """At 115200 baud a byte sent while the board answers is held over and a second one
+    overruns (docs/firmware.md, the UART): one filler puts the window two bytes off, the next
+    frame heals it, one realignment is enough and no CRC error follows it."""
     board = serve_pty(Emulator(EmulatorConfig(watchdog_ms=WATCHDOG_MS)), baud=115200)
     with board, running_client(server_settings(board)) as client:
         to_run(client)
@@ -91,6 +93,6 @@ def test_one_byte_ahead_on_a_paced_line_realigns_and_stays_aligned() -> None:
         time.sleep(0.5)  # some 20 polls
         state = client.get("/api/state").json()
     assert answer.status_code == 200, answer.text
-    assert recovery.realigns == 1 and recovery.fillers == 40
+    assert recovery.realigns == 1 and recovery.fillers == 1
     assert state["link"]["board_crc_errors"] == errors  # aligned, and it stayed so
     assert state["mode"] == "run" == truth_mode(board)
