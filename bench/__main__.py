@@ -16,7 +16,7 @@ from .common import Row
 
 BENCHMARKS = ["codec", "link", "latency", "browser_latency", "fanout", "footprint",
               "emulator", "recording", "foxglove", "odometry", "motion", "calibration",
-              "ros2"]
+              "ros2", "realign"]
 RESULTS = Path(__file__).with_name("RESULTS.md")
 TARGET = re.compile(r"target ([≥≤]) ([0-9.]+)")
 

@@ -12,14 +12,16 @@ byte arrives and sends the answer blocking; a byte arriving meanwhile is held an
 next window, a second one overruns, and the board then sends a type-0 Error_UART_Overrun
 frame and re-arms with an empty window. So a window off by two or more bytes heals by itself
 on the next frame (Error_UART_Crc, then the type-0): after every Error_UART_Crc answer the
-port waits about one exchange for that frame. Off by exactly one byte stays so (each frame
-draws Error_UART_Crc, its last byte held over). Two Error_UART_Crc answers in a row with no
-type-0 after them start a realignment: one filler byte makes the window two bytes off, and
-the next frame (the request sent again, or whatever urgent request goes next) heals it as
-above — two exchanges, not forty fillers. A line whose board does not overrun (an unpaced
-emulator) shows it by a second Error_UART_Crc with no type-0: then single fillers follow,
-each waiting about one exchange for the answer that ends it (nothing may be sent until that
-answer is fully in, or its next byte is held over and misaligns the window again).
+port waits for that frame (one frame's time and the line's latency, from the RTT). Off by
+exactly one byte stays so (each frame draws Error_UART_Crc, its last byte held over). An
+Error_UART_Crc answer with no type-0 after it starts a realignment: one filler byte makes the
+window two bytes off, and the next frame (the request sent again, or whatever urgent request
+goes next) heals it as above: one filler and two frames, not forty fillers. A window that was
+aligned after all (one corrupted frame) is one byte off after the filler and takes a second
+step. A line whose board does not overrun (an unpaced emulator) shows it by two steps that
+did not heal: then single fillers follow, each waiting as long for the answer that ends it
+(nothing may be sent until that answer is fully in, or its next byte is held over and
+misaligns the window again).
 
 An answer with a UART error (4–10) means the firmware did nothing, so the request is sent
 again (at most `UART_RETRIES` times, plus once after a realignment step); a poll is not sent
@@ -65,6 +67,12 @@ WAIT_MIN = 0.002
 """s: the shortest wait for what a filler or an Error_UART_Crc answer may draw: the answer
 to a filler, or the type-0 Overrun frame after the answer (the wait is about one exchange,
 the smoothed RTT, at most the transaction timeout; a late frame costs one more step)."""
+POLL_STEP = 0.0005
+"""s between looks at the input buffer while waiting for what a realignment step draws."""
+CRC_STREAK = 1
+"""Error_UART_Crc answers with no type-0 after them that start a realignment. One: a single
+corrupted frame (the window aligned after all) costs one filler and two frames more, while
+waiting for a second costs every misalignment one exchange."""
 HEAL_STEPS = 2
 """Single-filler steps (filler, then a frame that should heal the window) before falling back
 to filler after filler: the second covers a window that was aligned after all (a real CRC
@@ -149,6 +157,9 @@ class FramedPort:
     def __init__(self, port: serial.SerialBase, *, crc: bool, timeout: float,
                  stats: LinkStats, on_event: Callable[[Response], None] | None = None,
                  tap: Callable[[str, bytes], None] | None = None) -> None:
+        baud = getattr(port, "baudrate", None)
+        self._frame_s = FRAME_SIZE * 10 / baud if isinstance(baud, int) and baud > 0 else 0.0
+        """One frame's time on the line at the port's rate (0 if it has none)."""
         self.port = fastport.wrap(port)
         """The port, under `fastport` on POSIX (same timeouts, fewer system calls)."""
         self.tap = tap
@@ -252,7 +263,7 @@ class FramedPort:
             self._resend = True
             self._crc_streak = self._heal_steps = 0
             self._fillers_until_answer()
-        elif self._heal_steps or self._crc_streak >= 2:
+        elif self._heal_steps or self._crc_streak >= CRC_STREAK:
             self._resend = True
             if not self._heal_steps:
                 self.stats.realigns += 1
@@ -263,15 +274,30 @@ class FramedPort:
                 self._heal_steps = 0
 
     def _exchange_wait(self) -> float:
-        """About one exchange (the smoothed RTT), at least WAIT_MIN, at most the timeout."""
+        """How long a whole frame the board sends right after what went last may take to be
+        read: the smoothed RTT less one frame's time out (the request), plus WAIT_MIN; at
+        most the timeout."""
         rtt = (self.stats.rtt_ms or 1000.0 * self._timeout) / 1000.0
-        return min(self._timeout, max(WAIT_MIN, rtt))
+        return min(self._timeout, max(0.0, rtt - self._frame_s) + WAIT_MIN)
+
+    def _readable(self, deadline: float) -> bool:
+        """Whether a byte came in before deadline (polled finely: the port's read timeout
+        would overshoot the short waits of a realignment by up to its whole length)."""
+        port = self.port
+        while not port.in_waiting:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            time.sleep(min(left, POLL_STEP))
+        return True
 
     def _healed_itself(self) -> bool:
         """After an Error_UART_Crc answer: did a type-0 Overrun follow (window realigned)?"""
         uart_errors = self.stats.uart_errors
         deadline = time.monotonic() + self._exchange_wait()
         while time.monotonic() < deadline or self._reader.pending:
+            if not self._reader.pending and not self._readable(deadline):
+                break
             data = self.port.read(max(1, FRAME_SIZE - self._reader.pending))
             if data:
                 deadline = max(deadline, time.monotonic() + self._timeout)  # finish the frame
@@ -356,8 +382,7 @@ class FramedPort:
             self.tap("tx", FILLER)
         self.stats.fillers += 1
         self.stats.last_realign_fillers += 1
-        deadline = time.monotonic() + self._exchange_wait()
-        while time.monotonic() < deadline:
+        if self._readable(time.monotonic() + self._exchange_wait()):
             first = self.port.read(max(1, self.port.in_waiting))
             if first:
                 self._finish_answer(first)

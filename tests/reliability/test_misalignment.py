@@ -42,7 +42,7 @@ def test_one_byte_off_is_detected_realigned_and_the_link_carries_on(
         wait_for(lambda: board.emulator.setpoints[0] > 0.0, what="the command to arrive")
     assert recovery.realigns == 1
     assert recovery.fillers == fillers and recovery.fillers <= 40
-    assert state["link"]["realigns"] == 1 and state["link"]["board_crc_errors"] >= 2
+    assert state["link"]["realigns"] == 1 and state["link"]["board_crc_errors"] >= 1
     assert state["mode"] == "run" == truth_mode(board)
     with board.lock:
         assert board.emulator.pending_bytes == 0

@@ -68,10 +68,10 @@ def test_stray_bytes_heal_with_at_most_one_filler_and_three_bad_windows(
         wait_for(lambda: board.emulator.setpoints[0] > 0.0, what="the command to arrive")
         sent_fillers, sent_realigns = stats.fillers - fillers, stats.realigns - realigns
     assert answer.status_code == 200, answer.text
-    # Off by one: two CRC errors, one filler, the healing frame. Off by more: one frame heals.
+    # Off by one: a CRC error, one filler, the healing frame. Off by more: one frame heals.
     assert sent_fillers == (1 if count == 1 else 0)
     assert sent_realigns == (1 if count == 1 else 0)
-    assert bad <= (3 if count == 1 else 1)
+    assert bad <= (2 if count == 1 else 1)
     assert truth_mode(board) == "run"
     with board.lock:
         assert board.emulator.pending_bytes == 0
@@ -103,7 +103,7 @@ def test_an_estop_during_realignment_reaches_the_board_within_a_few_windows(
         sent_fillers = stats.fillers - fillers
     assert stop.status_code == 200, stop.text
     assert truth_mode(board) == "emergency"
-    # From the request on: at most a poll in flight, two CRC errors, the healing frame, the
+    # From the request on: at most a poll in flight, a CRC error, the healing frame, the
     # zero, then Emergency_Begin; no more than two fillers (not forty).
     assert after.index(MessageType.Emergency_Begin) <= 5
     assert sent_fillers <= 2
