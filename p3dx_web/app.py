@@ -48,6 +48,7 @@ from p3dx_web.core.settings import Settings
 from p3dx_web.link.robot_link import RobotLink
 from p3dx_web.motion.runner import MotionRunner
 from p3dx_web.odometry.host import HostOdometry, TruthFrame, repeats_counts
+from p3dx_web.odometry.keeper import OdometryKeeper, stale_after
 from p3dx_web.scene.listener import SceneListener
 from protocol import DEFAULT_ROBOT
 
@@ -197,6 +198,10 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     await _start_recording(app, settings, controller, stack)
     await _start_foxglove(app, settings, controller, stack)
     app.state.ros2 = await _start_ros2(settings, controller, stack) if settings.ros2 else None
+    keeper = OdometryKeeper(controller, stale_after=stale_after(settings.poll_hz))
+    keeper.start()  # the host pose at 5 Hz while no status comes (Config, Emergency, silent)
+    stack.push_async_callback(keeper.stop)
+    app.state.odometry_keeper = keeper
     # Started last, so it stops first: zero the robot and close the port, then stop viser,
     # then the emulator.
     link.start()

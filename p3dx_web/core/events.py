@@ -33,9 +33,12 @@ class Event:
 
 @dataclass(frozen=True, slots=True)
 class Odometry(Event):
-    """One status answer as the API's odometry message (exactly what `/ws/odometry` sends)."""
+    """One status answer as the API's odometry message (exactly what `/ws/odometry` sends);
+    `held`: no status answer came for a while, and this is the host pose held (`stale`, no
+    twist), sent at a low rate so consumers keep a pose in every mode (nothing steps on it)."""
 
     message: dict[str, Any]
+    held: bool = False
     _encoded: list[str] = field(default_factory=list, compare=False, repr=False)
 
     @property

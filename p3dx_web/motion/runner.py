@@ -154,8 +154,10 @@ class MotionRunner:
             self._end(MotionState.FAILED, f"link lost: {event.reason or 'disconnected'}")
         elif isinstance(event, ModeChanged) and event.mode != RobotMode.RUN.value:
             self._end(MotionState.FAILED, f"mode changed to {event.mode}")
-        elif self._check() and isinstance(event, Odometry) and event.stamp >= self.stamp:
-            self._step(event)  # (an answer from before the start, say before a reset, is old)
+        elif (self._check() and isinstance(event, Odometry) and not event.held
+              and event.stamp >= self.stamp):
+            self._step(event)  # (an answer from before the start, say before a reset, is old;
+            # a held pose is no measurement)
 
     def stop(self) -> None:
         """The server is stopping: end the motion (the link's close sends zero)."""

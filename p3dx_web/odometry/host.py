@@ -5,6 +5,13 @@ went down or stalled), `on_link_up` (the board went through Config) and `on_conf
 accepted Config_Robot); the API calls `reset`. A lock keeps a reset from landing inside an
 update. The board's own pose stays in every message as `"firmware"`: it misses every turn
 step under 0.005 rad.
+
+The host pose is known in every mode (the origin before any status, else where the last one
+left it, or a reset), so there is always an odometry message: `current` gives the latest
+status message while it is fresh, and past `stale_after` without one (three poll periods) a
+held message: the pose now, `twist` null (not measured: the board may still move, its
+motors button drives it in Emergency), `stale` true and `age` (s since the last status
+answer, null before the first). Every message says `stale`.
 """
 
 from __future__ import annotations
@@ -72,6 +79,45 @@ class HostOdometry:
             message["resets"] = self.resets
             return message
 
+    def held(self, now: float, latest: dict[str, Any] | None) -> dict[str, Any]:
+        """The odometry message with no fresh status: the host pose now, no twist, stale;
+        the board's pose and the sequence number as the latest status message left them."""
+        with self._lock:
+            reckoner = self.reckoner
+            theta = reckoner.theta
+            _, _, qz, qw = yaw_quaternion(theta)
+            pose = {"x": reckoner.x, "y": reckoner.y, "theta": theta,
+                    "theta_unwrapped": reckoner.theta_unwrapped,
+                    "orientation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw},
+                    "covariance": reckoner.pose_covariance()}
+            gaps, resets = reckoner.gaps, self.resets
+        last = None if latest is None else float(latest["stamp"])
+        return {
+            "stamp": now,
+            "seq": 0 if latest is None else latest["seq"],
+            "frame_id": "odom",
+            "child_frame_id": "base_link",
+            "pose": pose,
+            "twist": None,
+            "firmware": None if latest is None else latest["firmware"],
+            "ticks": None,
+            "delta_ms": None,
+            "gaps": gaps,
+            "resets": resets,
+            "stale": True,
+            "age": None if last is None else max(0.0, now - last),
+            "last_status": last,
+        }
+
+    def current(self, now: float, latest: dict[str, Any] | None,
+                stale_after: float) -> dict[str, Any]:
+        """latest (with its `age`) while it is at most stale_after s old, else `held`."""
+        if latest is not None:
+            age = max(0.0, now - float(latest["stamp"]))
+            if age <= stale_after:
+                return {**latest, "age": age}
+        return self.held(now, latest)
+
     def state(self) -> dict[str, Any]:
         """The whole estimate, JSON-ready: a replay continues from it exactly (`restore`);
         `after` is the stamp of the last exchange it has taken in (None: none yet)."""
@@ -124,6 +170,7 @@ def odometry_message(reckoner: DeadReckoner, status: Response, stamp: float,
         "ticks": {"left": status.ticks_left, "right": status.ticks_right},
         "delta_ms": status.delta_millis,
         "gaps": reckoner.gaps,
+        "stale": False,
     }
 
 

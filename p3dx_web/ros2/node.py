@@ -34,6 +34,9 @@ CALL_TIMEOUT = 5.0
 """s a service or parameter set waits for the server's answer (a firmware answer is ~10 ms)."""
 NICENESS = 5
 """Added to the node's nice value: on a busy machine the kernel serves the server's link first."""
+HELD_TWIST: dict[str, Any] = {"linear": 0.0, "angular": 0.0}
+"""The twist of a held pose (no status answer: Config, Emergency, a silent board), as drivers
+publish it; its covariance is left unknown (zeros)."""
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
           "error": DiagnosticStatus.ERROR}
 
@@ -149,7 +152,7 @@ class P3dxNode(Node):
         msg.header.stamp.nanosec = int((stamp - int(stamp)) * 1e9)
         msg.header.frame_id = self.frame_id
         msg.child_frame_id = self.child_frame_id
-        pose, twist = message["pose"], message["twist"]
+        pose, twist = message["pose"], message["twist"] or HELD_TWIST  # held: zero twist
         msg.pose.pose.position.x = float(pose["x"])
         msg.pose.pose.position.y = float(pose["y"])
         q = pose["orientation"]

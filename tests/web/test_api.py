@@ -56,8 +56,11 @@ def test_state_in_config_after_the_profile(client: TestClient) -> None:
     assert state["driver"] is None
 
 
-def test_odometry_is_503_before_run(client: TestClient) -> None:
-    assert client.get("/api/odometry").status_code == 503
+def test_odometry_before_run_is_the_origin_held_and_stale(client: TestClient) -> None:
+    odometry = client.get("/api/odometry").json()
+    assert (odometry["pose"]["x"], odometry["pose"]["y"], odometry["pose"]["theta"]) == (
+        0.0, 0.0, 0.0)
+    assert odometry["stale"] is True and odometry["twist"] is None and odometry["age"] is None
 
 
 def test_config_put_then_get_returns_accepted_values(

@@ -71,7 +71,8 @@ def test_a_huge_pid_gain_is_refused_as_not_a_float32(client: TestClient) -> None
 def test_state_and_odometry_carry_the_age_of_the_last_status(client: TestClient) -> None:
     assert client.get("/api/state").json()["odometry_age"] is None
     assert client.post("/api/mode", json={"mode": "run"}).status_code == 200
-    wait_for(lambda: client.get("/api/state").json()["odometry"] is not None, 10, "odometry")
+    wait_for(lambda: client.get("/api/state").json()["odometry"]["stale"] is False, 10,
+             "fresh odometry")
     assert client.get("/api/state").json()["odometry_age"] < 5.0  # polled at 50 Hz
     assert client.post("/api/emergency", json={"active": True}).status_code == 200
     time.sleep(1.0)  # the board answers no status in Emergency

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import asdict
 from typing import Any
 
-from fastapi import APIRouter, HTTPException, Request
+from fastapi import APIRouter, Request
 
 from p3dx_web import __version__
 from p3dx_web.api.deps import AppSettings, Controller
+from p3dx_web.api.routers.odometry import current_odometry
 from p3dx_web.core.schemas import config_body
 from p3dx_web.core.types import Pose
 
@@ -38,21 +38,25 @@ async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
 
 
 @router.get("/state")
-async def state(request: Request, controller: Controller) -> dict[str, Any]:
-    """Mode, link counters (`stalled`: the board went silent), recent unsolicited frames
-    (`events`: fault pin, UART errors), latest odometry (the host's pose; the board's as
-    `firmware`) and `odometry_age` (s since the last status answer; null before the first),
-    accepted config, command, e-stop; in demo the ground truth and the drift."""
+async def state(request: Request, controller: Controller,
+                settings: AppSettings) -> dict[str, Any]:
+    """Mode, link counters (`stalled`: the board went silent; `answering`: false since a
+    request drew no answer), recent unsolicited frames (`events`: fault pin, UART errors),
+    the odometry (the host's pose; the board's as `firmware`; past three poll periods without
+    a status answer `stale`, with `twist` null) and `odometry_age` (s since the last status
+    answer; null before the first), accepted config, command, e-stop; in demo the ground
+    truth and the drift."""
     link = controller.link
     command = controller.wire_command
+    odometry = current_odometry(controller, settings)
     return {
         "mode": controller.mode.value,
         "link": {
             "connected": link.connected, "url": link.url, **asdict(link.stats),
             "events": [event.as_dict() for event in list(link.events)],
         },
-        "odometry": controller.latest_odometry,
-        "odometry_age": odometry_age(controller.latest_odometry),
+        "odometry": odometry,
+        "odometry_age": odometry["age"],
         "config": config_body(controller.config.robot, controller.config.pid,
                               controller.config.led),
         "command": {"linear": command.linear, "angular": command.angular,
@@ -64,7 +68,7 @@ async def state(request: Request, controller: Controller) -> dict[str, Any]:
         "warnings": controller.warnings(),
         "driver": controller.driver,
         "odometry_clients": request.app.state.odometry_fanout.clients,
-        **demo_truth(request, controller.latest_odometry),
+        **demo_truth(request, odometry),
     }
 
 
@@ -79,7 +83,7 @@ def demo_truth(request: Request, odometry: dict[str, Any] | None) -> dict[str, A
         world = handle.emulator.ground_truth
     truth = frame.apply(Pose(world.x, world.y, world.theta))
     out: dict[str, Any] = {"truth": {"x": truth.x, "y": truth.y, "theta": truth.theta}}
-    if odometry is not None:
+    if odometry is not None and odometry["firmware"] is not None:
         out["drift"] = {"host": _drift(odometry["pose"], truth),
                         "firmware": _drift(odometry["firmware"], world)}
     return out
@@ -90,19 +94,3 @@ def _drift(estimate: dict[str, Any], truth: Any) -> dict[str, float]:
     heading = math.remainder(estimate["theta"] - truth.theta, math.tau)
     return {"position": math.hypot(estimate["x"] - truth.x, estimate["y"] - truth.y),
             "heading": heading}
-
-
-@router.get("/odometry", responses={503: {"description": "no odometry yet"}})
-async def odometry(controller: Controller) -> dict[str, Any]:
-    """The latest odometry with its `age` (s since that status answer); 503 before the first."""
-    latest = controller.latest_odometry
-    if latest is None:
-        raise HTTPException(503, "no odometry yet (the robot has not reported in Run mode)")
-    return {**latest, "age": odometry_age(latest)}
-
-
-def odometry_age(odometry: dict[str, Any] | None) -> float | None:
-    """Seconds since the status answer that odometry came from (None before the first)."""
-    if odometry is None:
-        return None
-    return max(0.0, time.time() - float(odometry["stamp"]))
