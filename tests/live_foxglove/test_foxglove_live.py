@@ -316,3 +316,23 @@ def test_one_foxglove_client_drives_at_a_time(board: EmulatorHandle) -> None:
     assert reverse == []
     assert any("another Foxglove client is driving" in s["message"] for s in second.statuses)
     assert taken  # the seat was free again
+
+
+def test_a_viewer_in_config_gets_the_held_pose_on_odometry_and_tf(board: EmulatorHandle) -> None:
+    """No status answer in Config: /odometry still carries the host pose (stale, no twist) at
+    the keeper's rate, and /tf the transform, so a fresh viewer has the robot at once."""
+    with fox_server(board) as (client, url):
+        assert controller_of(client).mode.value == "config"
+        fox = FoxClient.open(url)
+        try:
+            fox.subscribe("/odometry", 0)
+            fox.subscribe("/tf", 1)
+            fox.pump_until(lambda: len(fox.data.get(0, [])) >= 3 and fox.data.get(1),
+                           timeout=30.0)
+        finally:
+            fox.close()
+    odometry = [json.loads(payload) for _, payload in fox.data[0]]
+    assert all(m["stale"] is True and m["twist"] is None for m in odometry)
+    assert all(m["pose"]["x"] == 0.0 and m["pose"]["y"] == 0.0 for m in odometry)
+    stamps = [m["stamp"] for m in odometry]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)

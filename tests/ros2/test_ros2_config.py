@@ -6,6 +6,8 @@ robot in Run, where the firmware refuses configuration (the set fails with its r
 
 from __future__ import annotations
 
+import itertools
+
 from fastapi.testclient import TestClient
 
 from emulator.transport import EmulatorHandle
@@ -13,6 +15,27 @@ from protocol import MessageType
 from tests.ros2.conftest import RosProbe, controller_of
 from tests.waiting import wait_for
 from tests.web.conftest import sent
+
+
+def test_odometry_in_config_is_the_held_pose_at_a_low_rate_with_zero_twist(
+    ros_client: TestClient, probe: RosProbe
+) -> None:
+    """No status answer in Config: the host pose (here set by a reset) still goes out, at
+    the keeper's 5 Hz, not the poll's 50, with zero twist, so TF-building consumers keep it."""
+    assert controller_of(ros_client).mode.value == "config"
+    bridge = ros_client.app.state.ros2  # type: ignore[attr-defined]
+    sent_before = bridge.counts["odometry_sent"]
+    moved = ros_client.post("/api/odometry/reset", json={"x": 0.7, "y": 0.2, "theta": 0.0})
+    assert moved.status_code == 200, moved.text
+    got = [m for m in probe.ask("odometry", n=8)["messages"] if m["x"] == 0.7]
+    assert len(got) >= 4
+    assert all(m["linear"] == 0.0 and m["y"] == 0.2 for m in got)
+    assert all((m["frame_id"], m["child_frame_id"]) == ("odom", "base_link") for m in got)
+    stamps = [m["stamp"] for m in got]
+    assert stamps == sorted(stamps)
+    # the keeper's ticks, a period apart (a loaded machine only spaces them more)
+    assert all(later - earlier > 0.1 for earlier, later in itertools.pairwise(stamps))
+    assert bridge.counts["odometry_sent"] >= sent_before + len(got)
 
 
 def test_pid_parameter_set_in_config_is_sent_and_accepted(
