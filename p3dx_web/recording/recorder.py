@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from p3dx_web.core.events import Odometry
 from p3dx_web.recording.channels import RECORDED_EVENTS, counters_record, records_of, truth_record
 from p3dx_web.recording.writer import RotatingWriter
 
@@ -59,8 +60,10 @@ class Recorder:
         self._thread.start()
 
     def on_event(self, event: object) -> None:
-        """Queue event for the thread (never blocks; drops and counts when full)."""
-        if self._stopping.is_set():
+        """Queue event for the thread (never blocks; drops and counts when full). A held
+        pose is not recorded: it adds nothing to the file, and a replay re-derives the
+        odometry from the exchanges alone."""
+        if self._stopping.is_set() or (isinstance(event, Odometry) and event.held):
             return
         try:
             self._queue.put_nowait(event)
