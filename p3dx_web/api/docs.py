@@ -47,10 +47,11 @@ One message per status answer from the board (up to the poll rate):
 ```
 
 `stamp` is Unix time (s) of the answer; `command` is the velocity last put on the wire and
-its source (`teleop`, `rest`, `server` or null). While the board answers no status (in
-Emergency, or with the link down) no message comes: `GET /api/state` gives
-`odometry_age`, the seconds since the last one. A client that stops reading loses the
-oldest messages and is dropped after 5 s stuck.
+its source (`teleop`, `rest`, `server` or null); `stale` is false. While the board answers
+no status (Config, Emergency, a silent board, the link down) a held message comes at 5 Hz
+after three poll periods: the host pose where it was, `"stale": true`, `"twist": null`,
+`"age"` (s since the last status answer, null before the first). A client that stops
+reading loses the oldest messages and is dropped after 5 s stuck.
 
 ### `WS /ws/teleop` (drive; needs the token when one is set)
 
