@@ -49,7 +49,7 @@ One message per status answer from the board (up to the poll rate):
 `stamp` is Unix time (s) of the answer; `command` is the velocity last put on the wire and
 its source (`teleop`, `rest`, `server` or null); `stale` is false. While the board answers
 no status (Config, Emergency, a silent board, the link down) a held message comes at 5 Hz
-after three poll periods: the host pose where it was, `"stale": true`, `"twist": null`,
+once none came for 0.4 s: the host pose where it was, `"stale": true`, `"twist": null`,
 `"age"` (s since the last status answer, null before the first). A client that stops
 reading loses the oldest messages and is dropped after 5 s stuck.
 

@@ -3,8 +3,9 @@
 Status answers come only in Run. In Config, in Emergency, with the link down or the board
 silent, the keeper publishes a held odometry message (`HostOdometry.held`: the pose now,
 `stale`, no twist) every `PERIOD` s once the latest status message is older than
-`stale_after`, so `/ws/odometry`, Foxglove's /odometry and ROS 2's `odometry` keep a pose
-(as drivers do; ROS 2 gets it with zero twist). A replay has no such gaps to fill.
+`HOLD_AFTER` (the REST answers are stale from `stale_after`, three poll periods), so
+`/ws/odometry`, Foxglove's /odometry and ROS 2's `odometry` keep a pose (as drivers do;
+ROS 2 gets it with zero twist). A replay has no such gaps to fill.
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ PERIOD = 0.2
 """s: 5 Hz."""
 STALE_POLLS = 3
 """Poll periods without a status answer after which the latest odometry is stale."""
+HOLD_AFTER = 0.4
+"""s without a status answer before the held pose goes out (at least `stale_after`): a
+hiccup in Run (a slow answer, a realignment) puts no zero twist between two answers."""
 
 
 def stale_after(poll_hz: float) -> float:
@@ -42,7 +46,7 @@ class OdometryKeeper:
     def __init__(self, source: OdometrySource, *, stale_after: float,
                  period: float = PERIOD) -> None:
         self.source = source
-        self.stale_after = stale_after
+        self.hold_after = max(stale_after, HOLD_AFTER)
         self.period = period
         self.sent = 0
         self._task: asyncio.Task[None] | None = None
@@ -63,7 +67,7 @@ class OdometryKeeper:
         """Publish a held message if the latest status message is stale; whether it did."""
         source = self.source
         latest = source.latest_odometry
-        if latest is not None and now - float(latest["stamp"]) <= self.stale_after:
+        if latest is not None and now - float(latest["stamp"]) <= self.hold_after:
             return False
         message = source.odometry.held(now, latest)
         source.bus.publish(events.Odometry(now, message, held=True))
