@@ -26,7 +26,8 @@ def wait_for(predicate: Callable[[], Any], timeout: float = 5.0, what: str = "co
 
 
 class OdometryCollector:
-    """A test-side bus listener: every odometry message the server published, in order."""
+    """A test-side bus listener: every odometry message the server published for a status
+    answer, in order (not the held pose the keeper sends while none comes)."""
 
     def __init__(self) -> None:
         from p3dx_web.core import events
@@ -36,7 +37,8 @@ class OdometryCollector:
 
     def on_event(self, event: Any) -> None:
         """Keep the message."""
-        self.messages.append(event.message)
+        if not event.held:
+            self.messages.append(event.message)
 
     def stop(self) -> None:
         """Nothing to release."""

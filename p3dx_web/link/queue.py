@@ -80,9 +80,9 @@ class LinkQueue:
             self.cond.notify_all()
         return future
 
-    def waiting(self) -> bool:
-        """Whether a request or a velocity waits (a poll need not be sent again before it)."""
-        return bool(self._urgent or self._requests or self._velocity is not None)
+    def urgent_waiting(self) -> bool:
+        """Whether an urgent request waits (a poll or a velocity is not sent again before it)."""
+        return bool(self._urgent)
 
     def drop_velocity(self, why: str) -> None:
         """Forget an unsent velocity: it must never go out late."""

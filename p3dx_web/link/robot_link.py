@@ -209,7 +209,7 @@ class RobotLink:
         self._repeats.forget("open")
         self._wire = FramedPort(port, crc=self._crc, timeout=self._timeout, stats=self.stats,
                                 on_event=self._on_unsolicited, tap=self._on_wire)
-        self._wire.preempt = self._queue.waiting
+        self._wire.preempt = self._queue.urgent_waiting
         self._wire.on_answering = self._on_answering
         self.last_error = None
         return True

@@ -24,8 +24,9 @@ did not heal: then single fillers follow, each waiting as long for the answer th
 misaligns the window again).
 
 An answer with a UART error (4–10) means the firmware did nothing, so the request is sent
-again (at most `UART_RETRIES` times, plus once after a realignment step); a poll is not sent
-again while `preempt()` says urgent work waits (it goes next, and heals the window itself).
+again (at most `UART_RETRIES` times, plus once after a realignment step); a poll or a
+non-zero velocity is not sent again while `preempt()` says urgent work waits (an e-stop: it
+goes next, and heals the window itself).
 Unsolicited frames — Response{Error_FaultPinTriggered} and every type-0 (UART error) frame —
 are counted, handed to `on_event`, and never taken as answers. `STALL_TIMEOUTS` timeouts in
 a row mark the link stalled (silent board); the first answer after a stall may be a stale one
@@ -53,6 +54,7 @@ from protocol import (
     Response,
     Result,
     RunGetStatus,
+    RunSetVelocity,
     encode,
     result_name,
 )
@@ -85,6 +87,14 @@ UART_RETRIES = 2
 RESEND_AFTER_REALIGN = 4
 """At most this many more sends of one request, each after a realignment step or a heal."""
 UART_ERRORS = frozenset(range(int(Result.Error_UART_Crc), int(Result.Error_UART_Overrun) + 1))
+
+
+def preemptible(request: Request) -> bool:
+    """Not sent again after a UART error while urgent work waits: a poll, a non-zero velocity
+    (the next replaces it). A zero is: it is what stops the robot, the e-stop's first."""
+    if request.__class__ is RunGetStatus:
+        return True
+    return isinstance(request, RunSetVelocity) and bool(request.linear or request.angular)
 
 
 class LinkError(Exception):
@@ -171,7 +181,8 @@ class FramedPort:
         self.on_answering: Callable[[bool], None] | None = None
         """Told when `stats.answering` changes (a missed answer: before the drain)."""
         self.preempt: Callable[[], bool] | None = None
-        """True when urgent work waits: a poll that drew a UART error is not sent again."""
+        """True when urgent work waits: a `preemptible` request that drew a UART error is
+        not sent again (the urgent request goes next, and heals the window as well)."""
         self.recovered = False
         """Set when an answer ended a stall; the owner clears it after re-learning the mode."""
         self._reader = FrameReader()
@@ -200,7 +211,7 @@ class FramedPort:
             if self._resend and extra:  # the window was just realigned: this one is owed
                 retries, extra = max(retries, 1), extra - 1
             self._resend = False
-            if retries <= 0 or (request.__class__ is RunGetStatus and self.preempt is not None
+            if retries <= 0 or (self.preempt is not None and preemptible(request)
                                 and self.preempt()):
                 break
             retries -= 1

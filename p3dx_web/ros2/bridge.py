@@ -238,9 +238,10 @@ class Ros2Bridge:
         mode = controller.mode.value
         if not link.connected:
             level, text = "error", f"link down ({link.url})"
-        elif stats["stalled"] or estop["active"]:
+        elif stats["stalled"] or not stats["answering"] or estop["active"]:
             level = "warn"
-            text = "board silent (stalled)" if stats["stalled"] else f"e-stop ({estop['source']})"
+            text = ("board silent (stalled)" if stats["stalled"] else "board not answering"
+                    if not stats["answering"] else f"e-stop ({estop['source']})")
         else:
             level, text = "ok", f"connected, {mode}"
         values: dict[str, Any] = {
