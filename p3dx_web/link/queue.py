@@ -80,6 +80,10 @@ class LinkQueue:
             self.cond.notify_all()
         return future
 
+    def urgent_waiting(self) -> bool:
+        """Whether an urgent request waits (a poll or a velocity is not sent again before it)."""
+        return bool(self._urgent)
+
     def drop_velocity(self, why: str) -> None:
         """Forget an unsent velocity: it must never go out late."""
         with self.cond:
