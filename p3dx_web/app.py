@@ -48,6 +48,7 @@ from p3dx_web.core.settings import Settings
 from p3dx_web.link.robot_link import RobotLink
 from p3dx_web.motion.runner import MotionRunner
 from p3dx_web.odometry.host import HostOdometry, TruthFrame, repeats_counts
+from p3dx_web.safety.model import BoardModel
 from p3dx_web.scene.listener import SceneListener
 from protocol import DEFAULT_ROBOT
 
@@ -175,8 +176,8 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
         app.state.emulator = handle
         app.state.truth_frame = TruthFrame()
         url = handle.url
-    link = RobotLink(url, poll_hz=settings.poll_hz, crc=settings.crc,
-                     transaction_timeout=timeout, profile=profile)
+    link = RobotLink(url, BoardModel(profile), poll_hz=settings.poll_hz, crc=settings.crc,
+                     transaction_timeout=timeout)
     host_odometry = HostOdometry(DEFAULT_ROBOT, control_hz=control_hz,
                                  repeated_counts=repeated_counts,
                                  errors=load_error_model(profile_path))
@@ -222,7 +223,7 @@ async def _start_replay(app: FastAPI, settings: Settings,
     from p3dx_web.recording.replay import Player
 
     assert settings.replay is not None
-    link = RobotLink(f"replay:{settings.replay.name}", poll_hz=settings.poll_hz)
+    link = RobotLink(f"replay:{settings.replay.name}", BoardModel(), poll_hz=settings.poll_hz)
     controller = RobotController(settings, link, asyncio.get_running_loop(), replaying=True)
     app.state.controller = controller
     app.state.recording = None
@@ -234,9 +235,9 @@ async def _start_replay(app: FastAPI, settings: Settings,
     app.state.viser_url = None
     if settings.viser:
         await _start_viser(app, settings, controller, stack)
-    link.connected = True  # the recording's link: the mode comes from its exchanges
+    link.connected = controller.model.connected = True  # the mode comes from its exchanges
     player = await asyncio.to_thread(Player, settings.replay, controller,
-                                     speed=settings.replay_speed, tracker=link.tracker,
+                                     speed=settings.replay_speed, tracker=controller.model.tracker,
                                      on_state=controller.on_state)
     controller.on_state()
     app.state.replay = player

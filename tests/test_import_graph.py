@@ -27,12 +27,9 @@ OUTPUTS = {"scene", "recording", "foxglove", "ros2"}
 # Output-to-output imports that are shared vocabulary, not coupling: Foxglove live shows
 # the recording's channels (one encoder per channel, written once).
 ALLOWED_SIDEWAYS = {("foxglove", "recording.channels")}
-# Upward imports still to be removed (issue 23: the link is told what to do after an answer by
-# the safety model instead of importing it). This set may only shrink.
-KNOWN_UPWARD = {
-    ("p3dx_web.link.robot_link", "p3dx_web.safety.followups"),
-    ("p3dx_web.link.robot_link", "p3dx_web.safety.mode"),
-}
+# Upward imports still to be removed (none left: the link is told what to do after an answer
+# by its injected supervisor, the safety model). This set may only shrink.
+KNOWN_UPWARD: set[tuple[str, str]] = set()
 
 
 def module_name(path: Path) -> str:

@@ -78,7 +78,8 @@ async def on_firmware_refused(_: Request, exc: Exception) -> JSONResponse:
 async def on_command_refused(_: Request, exc: Exception) -> JSONResponse:
     """409: the server refused before the wire (nothing was sent)."""
     body = {"result": Result.Error_Command_NotAvailable.name,
-            "code": int(Result.Error_Command_NotAvailable), "detail": str(exc), "sent": False}
+            "code": int(Result.Error_Command_NotAvailable), "detail": str(exc), "sent": False,
+            "reason": getattr(exc, "code", "refused")}
     _refusals.log(logging.INFO, f"server:{exc}", "refused before the wire: %s", exc)
     return JSONResponse(body, status_code=409)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from p3dx_web.control.profile import load_requests
 from p3dx_web.core.schemas import LedConfig, PidConfig, RobotConfig
-from p3dx_web.safety.followups import Followups
+from p3dx_web.safety.model import BoardModel
 from protocol import ConfigLed, ConfigPid, ConfigRobot, Request
 
 ROBOT_FIELDS = tuple(RobotConfig.model_fields)
@@ -75,7 +75,7 @@ def with_robot(text: str, robot: ConfigRobot) -> str:
 class ProfileStore:
     """The link's profile and, with --profile, its file: both get a corrected Config_Robot."""
 
-    def __init__(self, followups: Followups, path: Path | None) -> None:
+    def __init__(self, followups: BoardModel, path: Path | None) -> None:
         self.followups = followups
         self.path = path
 

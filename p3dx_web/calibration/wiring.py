@@ -26,7 +26,7 @@ def make_calibration(app: Any, settings: Settings, controller: RobotController,
                      runner: MotionRunner) -> Calibration:
     """One procedure per app; it writes back to --profile only (never the packaged demo's)."""
     handle = getattr(app.state, "emulator", None)
-    store = ProfileStore(controller.link.followups, settings.profile)
+    store = ProfileStore(controller.model, settings.profile)
     return Calibration(controller, runner, store,
                        demo_truth(handle) if handle is not None else None,
                        server_limits(settings))

@@ -32,6 +32,14 @@ def already(mode: str) -> str:
 def stopped_again(controller: RobotController, active: bool) -> str | None:
     """After an e-stop release: why the server latched it again at once (the release took a
     board that may drive into Config), or None if it did not."""
-    if active or not (controller.arbiter.latched and controller.latch_source == "firmware"):
+    latch = controller.model.latch
+    if active or not (latch.latched and latch.source == "firmware"):
         return None
-    return controller.health.needs_reset or "the release was stopped again by the server"
+    hazard = controller.model.hazard
+    return hazard.message if hazard is not None else "the release was stopped again by the server"
+
+
+def needs_board_reset(controller: RobotController) -> bool:
+    """Whether a release now waits for the operator to say the board was reset."""
+    hazard = controller.model.hazard
+    return hazard is not None and hazard.may_drive

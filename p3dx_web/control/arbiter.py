@@ -7,8 +7,10 @@ monotonic origin), so tests run it in virtual time. Rules:
 - commands are clamped to the server's limits before anything else;
 - acceleration limits ramp speed-ups; slowing down (or an expiry, a latch, a clear) is
   never delayed, and a reversal drops to zero at once, then ramps;
-- when every source has expired the output is zero, sent once, then held (`step` → None);
-- while latched the output is zero whatever the sources say.
+- when every source has expired the output is zero, sent once, then held (`step` → None).
+
+The e-stop latch is not kept here (it is the safety model's, `safety/model.py`): the
+controller clears the arbiter when it latches, and refuses commands while it holds.
 """
 
 from __future__ import annotations
@@ -78,7 +80,6 @@ class CommandArbiter:
         self._output_source: str | None = None
         self._last_step: float | None = None
         self._zero_sent = True
-        self.latched = False
 
     @property
     def output(self) -> Twist:
@@ -120,20 +121,8 @@ class CommandArbiter:
         self._output = ZERO
         self._output_source = None
 
-    def latch(self) -> None:
-        """Engage the e-stop latch: output zero until `unlatch`; held commands are dropped."""
-        self.latched = True
-        self.clear()
-
-    def unlatch(self) -> None:
-        """Release the latch; held commands stay forgotten, so motion needs a new command."""
-        self.latched = False
-        self.clear()
-
     def active_source(self, now: float) -> str | None:
         """The highest-priority source whose command is still live, None if all expired."""
-        if self.latched:
-            return None
         best: str | None = None
         for name, held in self._held.items():
             spec = self._sources[name]

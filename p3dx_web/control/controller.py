@@ -2,10 +2,12 @@
 
 It joins the link (thread) to the arbiter and the API: velocity commands go through the
 `CommandArbiter` under a lock (the link thread asks it for the next velocity each poll),
-answers update the last accepted config, and it is the link's one observer: odometry, state
-changes, link events (fault pin, UART errors: every held command is dropped, zero goes out),
-commands on the wire, accepted configuration and raw wire bytes become typed events on
-`self.bus` (`events.py`), which every output listens to.
+it is the link's one observer: odometry, state changes, link events (fault pin, UART errors:
+every held command is dropped, zero goes out), commands on the wire, accepted configuration
+and raw wire bytes become typed events on `self.bus` (`events.py`), which every output
+listens to. What the server knows about the board (mode, latch, hazard, setpoint,
+configuration in force) is the safety model's (`safety/model.py`, the link's supervisor);
+whether anything may drive is its `blocker()`, which this module only turns into errors.
 """
 
 from __future__ import annotations
@@ -34,12 +36,12 @@ from p3dx_web.core.settings import Settings
 from p3dx_web.core.types import Twist
 from p3dx_web.link.robot_link import LinkClosed, LinkEvent, RobotLink
 from p3dx_web.odometry.host import HostOdometry
-from p3dx_web.safety.firmware_guard import BoardHealth
-from p3dx_web.safety.followups import MAY_DRIVE_REASONS
+from p3dx_web.safety import hazards
+from p3dx_web.safety.hazards import Hazard
+from p3dx_web.safety.knowledge import BoardState, ConfigInForce
 from p3dx_web.safety.mode import STATUS_TYPES, RobotMode
+from p3dx_web.safety.model import BoardModel
 from protocol import (
-    DEFAULT_LED,
-    DEFAULT_PID,
     DEFAULT_ROBOT,
     ConfigLed,
     ConfigPid,
@@ -58,7 +60,11 @@ CONFIG_KINDS: dict[type, str] = {ConfigRobot: "robot", ConfigPid: "pid", ConfigL
 
 
 class CommandRefused(Exception):
-    """The server refuses a velocity command before the wire (not in Run, e-stop latched)."""
+    """The server refuses a command before the wire; `code` is the blocker's reason code."""
+
+    def __init__(self, message: str, code: str = "refused") -> None:
+        super().__init__(message)
+        self.code = code
 
 
 class ResetNeeded(CommandRefused):
@@ -66,13 +72,8 @@ class ResetNeeded(CommandRefused):
     and only the operator can say it was (`board_reset`)."""
 
 
-@dataclass
-class AcceptedConfig:
-    """What the firmware last accepted (it cannot be read back); power-up defaults at first."""
-
-    robot: ConfigRobot = DEFAULT_ROBOT
-    pid: ConfigPid = DEFAULT_PID
-    led: ConfigLed = DEFAULT_LED
+AcceptedConfig = ConfigInForce
+"""The configuration in force (the safety model's): accepted, power-up defaults, or unknown."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,9 @@ class RobotController:
         """Fed by a replay: what the link lost sight of comes from the recording's
         `OdometryOrigin`s, not from this (link-less) server's own state changes."""
         self.link = link
+        assert isinstance(link.supervisor, BoardModel)
+        self.model: BoardModel = link.supervisor
+        """What the server knows about the board (owned by the link thread)."""
         self._loop = loop
         self._lock = threading.Lock()
         timeout = settings.command_timeout
@@ -107,8 +111,6 @@ class RobotController:
             max_linear_accel=settings.max_linear_accel,
             max_angular_accel=settings.max_angular_accel,
         )
-        self.config = AcceptedConfig()
-        self.health = BoardHealth()
         self._first_status = True
         """The next status answer is the first since link-up (or a power cycle)."""
         self.wire_command = WireCommand()
@@ -117,10 +119,8 @@ class RobotController:
         """The current or last motion in short (`MotionRunner.summary`), on every odometry."""
         self.odometry = odometry or self._fresh_odometry()
         """The host's pose estimate: the one pose every output shows (`odometry.py`)."""
-        self.latch_source: str | None = None
-        self._latches = 0
-        """Counts latches, so a release racing a newer latch does not undo it."""
         self.driver: str | None = None
+        self._release_by = "api"
         self._seq = 0
         self.bus = EventBus(loop)
         """Every output listens here (`events.Listener`); nothing else is told anything."""
@@ -128,13 +128,35 @@ class RobotController:
         self._seen_connected = False
         link.velocity_provider = self._provide_velocity
         link.velocity_unconfirmed = self._zero_again
-        link.estop_requested = self._on_link_latched
         link.observer = self
+        self.model.listener = self
 
     @property
     def mode(self) -> RobotMode:
         """The firmware's mode as far as the server knows."""
-        return self.link.mode if self.link.connected else RobotMode.UNKNOWN
+        return self.model.mode
+
+    @property
+    def config(self) -> ConfigInForce:
+        """The configuration in force on the board (the model's)."""
+        return self.model.config
+
+    @config.setter
+    def config(self, config: ConfigInForce) -> None:
+        self.model.config = config
+
+    def board_state(self) -> BoardState:
+        """A snapshot of the safety model."""
+        return self.model.snapshot()
+
+    def refuse_unless_free(self) -> None:
+        """Raise the model's blocker: LinkClosed (link down) or CommandRefused with its code."""
+        blocker = self.model.blocker()
+        if blocker is None:
+            return
+        if blocker.code == hazards.LINK_DOWN:
+            raise LinkClosed(f"serial link {self.link.url} is down")
+        raise CommandRefused(blocker.message, blocker.code)
 
     async def request(self, request: Request, *, urgent: bool = False) -> Response:
         """Send one request through the link and await the board's answer."""
@@ -142,7 +164,7 @@ class RobotController:
 
     def state_changed(self) -> None:
         """Tell every output that mode, connection, e-stop or driver may have changed."""
-        self.bus.publish(events.StateChanged(time.time()))
+        self.bus.publish(events.StateChanged(time.time(), self.model.snapshot()))
 
     # ---- velocity commands ----
 
@@ -160,14 +182,7 @@ class RobotController:
 
     def hold(self, source: str, linear: float, angular: float) -> float:
         """Record a command from source for the next poll to send (no extra frame); its time."""
-        if self.arbiter.latched:
-            raise CommandRefused("the emergency stop is latched; release it first")
-        if not self.link.connected:
-            raise LinkClosed(f"serial link {self.link.url} is down")
-        if self.mode is not RobotMode.RUN:
-            raise CommandRefused(f"velocity needs Run mode; the robot is in {self.mode.value}")
-        if self.health.needs_reset is not None:
-            raise CommandRefused(self.health.needs_reset)
+        self.refuse_unless_free()
         now = time.monotonic()
         with self._lock:
             self.arbiter.command(source, linear, angular, now)
@@ -206,17 +221,10 @@ class RobotController:
         Latching answers None when the link is down: the latch holds on the server and
         Emergency_Begin goes out first when the link returns. board_reset: the operator
         says the board was reset since it left Run by itself (only then is it released
-        into Config)."""
+        into Config). The release itself is the model's, when the answer comes."""
         if active:
-            with self._lock:
-                self.arbiter.latch()
-                self._latches += 1
-            self.link.estop_latched = True
-            self.link.drop_velocity()
-            self.latch_source = source
-            log.warning("e-stop latched by %s", source)
-            self.bus.publish(events.EstopChanged(time.time(), True, source))
-            self._loop.call_soon(self.state_changed)
+            self.model.latch_by(source)
+            self._latched(source)
             if self.link.connected and self.mode is RobotMode.RUN:
                 # Zero first: the firmware keeps its setpoint through Emergency, and its motors
                 # button or the user button's long press would restart the wheels at it.
@@ -230,44 +238,52 @@ class RobotController:
                 return None
         if not self.link.connected:
             raise LinkClosed("the serial link is down; the e-stop stays latched")
-        latches = self._latches  # a latch made while this is under way stands
         if board_reset:
-            await asyncio.wrap_future(self.link.run_on_link(self._board_was_reset,
+            await asyncio.wrap_future(self.link.run_on_link(self.model.board_was_reset,
                                                             relearn=False))
-        elif self.health.needs_reset in MAY_DRIVE_REASONS:
+        hazard = self.model.hazard
+        if hazard is not None and hazard.may_drive:
             # Emergency_End would restart its motors in Config, at the old setpoint.
-            raise ResetNeeded(f"{self.health.needs_reset} Nothing was sent: release from the "
+            raise ResetNeeded(f"{hazard.message} Nothing was sent: release from the "
                               "dashboard, or POST /api/emergency with board_reset: true.")
-        answer = await self.request(EmergencyEnd(), urgent=True)
-        with self._lock:
-            if self._latches != latches:  # someone latched again meanwhile: that one stands
-                return answer
-            self.arbiter.unlatch()
-        self.link.estop_latched = False
-        self.latch_source = None
-        log.warning("e-stop released by %s (%s)", source, Result(answer.result).name)
-        self.bus.publish(events.EstopChanged(time.time(), False, source))
-        self.state_changed()
-        return answer
+        self._release_by = source
+        self.model.arm_release()
+        return await self.request(EmergencyEnd(), urgent=True)
 
-    def _board_was_reset(self) -> None:
-        """(link thread) The operator reset the board: forget that it left Run by itself."""
-        self.link.followups.forget_left_run()
-        if self.health.needs_reset in MAY_DRIVE_REASONS:
-            self.health.needs_reset = None
-        log.warning("the operator says the board was reset")
-
-    def _on_link_latched(self, reason: str, needs_reset: bool) -> None:
-        """The link latched the e-stop by itself (the board left Run): latch here too."""
-        if needs_reset:
-            self.health.needs_reset = reason
+    def _latched(self, source: str) -> None:
         with self._lock:
-            self.arbiter.latch()
-            self._latches += 1
-        self.latch_source = "firmware"
+            self.arbiter.clear()
+            self.arbiter.mark_zero_pending()
+        self.link.drop_velocity()
+        log.warning("e-stop latched by %s", source)
+        self.bus.publish(events.EstopChanged(time.time(), True, source))
+        self._loop.call_soon_threadsafe(self.state_changed)
+
+    # ---- the model's listener (link thread) ----
+
+    def on_latch(self, latched: bool, by: str, hazard: Hazard | None) -> None:
+        """The model latched for the board (by `firmware`), or released on an answer."""
         stamp = time.time()
-        self.bus.publish(events.EstopChanged(stamp, True, "firmware"))
-        self._notice("estop_latched", reason, stamp)
+        if latched:
+            self._latched(by)
+            if hazard is not None:
+                self._notice("estop_latched", hazard.message, stamp)
+            return
+        with self._lock:
+            self.arbiter.clear()
+        who = getattr(self, "_release_by", by)
+        log.warning("e-stop released by %s", who)
+        self.bus.publish(events.EstopChanged(stamp, False, who))
+        self._loop.call_soon_threadsafe(self.state_changed)
+
+    def on_notice(self, kind: str, message: str) -> None:
+        """Something the operator must be told."""
+        self._notice(kind, message, time.time())
+        self._loop.call_soon_threadsafe(self.state_changed)
+
+    def on_changed(self) -> None:
+        """Something shown changed (wheels, configuration in force)."""
+        self._loop.call_soon_threadsafe(self.state_changed)
 
     def _notice(self, kind: str, message: str, stamp: float) -> None:
         """Tell the operator (an event on /ws/teleop) something the server did or found."""
@@ -294,9 +310,7 @@ class RobotController:
         """Power-cycle the (emulated) board on the link thread; the link then re-learns it."""
         def action() -> None:
             power_cycle()
-            self.config = AcceptedConfig()
-            self.health.powered_up()
-            self.link.followups.left_run_by_itself = False
+            self.model.powered_up()
             self._first_status = True
             self.odometry.on_link_up()  # the board's counts restart from zero
             self.publish_origin("power_cycle")
@@ -307,14 +321,15 @@ class RobotController:
 
     def warnings(self) -> list[str]:
         """What the operator must know before expecting the robot to move."""
-        return [w for w in (self.health.needs_reset, self.health.warning) if w]
+        return self.model.warnings()
 
     def emergency_state(self) -> dict[str, Any]:
         """The e-stop as the API shows it: active (latched or firmware in Emergency)."""
+        latch = self.model.latch
         in_emergency = self.mode is RobotMode.EMERGENCY
-        source = self.latch_source or ("firmware" if in_emergency else None)
-        return {"active": self.arbiter.latched or in_emergency,
-                "latched": self.arbiter.latched, "source": source}
+        source = latch.source or ("firmware" if in_emergency else None)
+        return {"active": latch.latched or in_emergency, "latched": latch.latched,
+                "source": source}
 
     # ---- the link's observer (link thread) ----
 
@@ -325,31 +340,27 @@ class RobotController:
         if self.bus.wants(events.Exchange):
             self.bus.publish(events.Exchange(stamp, request, answer))
         if answer is None:
-            if request.type in STATUS_TYPES and self.link.mode is RobotMode.RUN:
+            if request.type in STATUS_TYPES and self.model.tracker.mode is RobotMode.RUN:
                 self.odometry.on_lost(stamp)  # the board may have answered; counts restarted
             return
-        reason = self.health.observe(request, answer)
-        if reason is not None:
-            log.error("%s", reason)
-            self._notice("board_needs_reset", reason, stamp)
         ok = answer.result == Result.Ok
         kind = CONFIG_KINDS.get(type(request))
         if ok and kind is not None:
-            setattr(self.config, kind, request)
+            if self.replaying:  # live, the model learnt it from the link's exchange
+                self.model.config.accept(kind, request)  # type: ignore[arg-type]
             if isinstance(request, ConfigRobot):
                 self.odometry.on_config(request)
             self.bus.publish(events.ConfigAccepted(stamp, kind,  # type: ignore[arg-type]
                                                    _fields(request)))
-        if isinstance(request, RunSetVelocity):
+        if isinstance(request, RunSetVelocity) and ok:  # what the board was seen to accept
             if source is None:
                 with self._lock:
                     output, output_source = self.arbiter.output, self.arbiter.output_source
                 mine = (request.linear, request.angular) == (output.linear, output.angular)
                 source = output_source if mine else "server"
             self.wire_command = WireCommand(request.linear, request.angular, source)
-            if ok:
-                self.bus.publish(events.CommandSent(stamp, request.linear, request.angular,
-                                                    self.wire_command.source))
+            self.bus.publish(events.CommandSent(stamp, request.linear, request.angular,
+                                                self.wire_command.source))
         if ok and request.type in STATUS_TYPES:
             self._on_status(answer, stamp)
 
@@ -364,14 +375,9 @@ class RobotController:
             self.link.drop_velocity()
         stamp = time.time()
         connected, mode = self.link.connected, self.mode
-        may_drive = self.link.followups.left_run_by_itself
-        self.health.seen_in(mode, may_drive)
-        if not may_drive and self.health.needs_reset in MAY_DRIVE_REASONS:
-            self.health.needs_reset = None
         if connected != self._seen_connected:
             self._seen_connected = connected
-            if connected:  # a new link: what was set on the board before is not known
-                self.health.lost_track()
+            if connected:
                 self._first_status = lost_sight = True
             self.bus.publish(events.LinkStatus(stamp, connected, self.link.url,
                                                None if connected else self.link.last_error))
@@ -380,7 +386,7 @@ class RobotController:
             self.bus.publish(events.ModeChanged(stamp, mode.value, previous.value))
         if lost_sight:
             self.publish_origin("lost_sight")
-        self.bus.publish(events.StateChanged(stamp))
+        self.bus.publish(events.StateChanged(stamp, self.model.snapshot()))
 
     def _odometry_continuity(self, mode: RobotMode) -> bool:
         """What the next status answer continues from, by what the server lost sight of;

@@ -17,9 +17,12 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
 
 from protocol import Request, Response
+
+if TYPE_CHECKING:
+    from p3dx_web.safety.knowledge import BoardState
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +51,10 @@ class Odometry(Event):
 
 @dataclass(frozen=True, slots=True)
 class StateChanged(Event):
-    """Mode, connection, e-stop or driver may have changed: read the controller for details."""
+    """Mode, connection, e-stop, hazard or driver may have changed; `board` is the safety
+    model's snapshot at that moment (None from a replay's narration)."""
+
+    board: BoardState | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,8 +1,9 @@
-"""Small value types every layer shares: a body velocity and a planar pose."""
+"""Small value types every layer shares: a body velocity, a planar pose, the board's mode."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 
 @dataclass(frozen=True, slots=True)
@@ -23,3 +24,12 @@ class Pose:
     x: float
     y: float
     theta: float
+
+
+class RobotMode(StrEnum):
+    """The firmware's mode as the server knows it (the firmware never reports it)."""
+
+    CONFIG = "config"
+    RUN = "run"
+    EMERGENCY = "emergency"
+    UNKNOWN = "unknown"

@@ -188,10 +188,11 @@ class FoxgloveHub:
             found["estop"] = (wsproto.WARNING,
                               f"emergency stop active (source: {estop['source']}); "
                               "release it to drive")
-        health = getattr(controller, "health", None)
-        warning = getattr(health, "warning", None)
-        if warning:
-            found["configured"] = (wsproto.WARNING, str(warning))
+        board = controller.board_state()
+        if board.blocker is not None and board.blocker.code != "link_down":
+            found["blocker"] = (wsproto.WARNING, f"cannot drive: {board.blocker.message}")
+        for index, warning in enumerate(board.warnings):
+            found[f"warning{index}"] = (wsproto.WARNING, warning)
         return found
 
     def _update_statuses(self, force_to: FoxgloveSession | None = None) -> None:

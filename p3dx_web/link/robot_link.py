@@ -3,14 +3,13 @@
 Errors (in `wire.py`): `LinkError` → `LinkClosed` (port down, 503), `LinkTimeout` (504).
 
 What goes out next is `link_queue.LinkQueue`'s order (emergency, mode/config, latest velocity,
-poll). Mode follow-ups (`mode.py`) go out right after the answer that calls for them: the zero,
-the Config probe, the profile (pushed whenever the board is next seen in Config after link-up,
-a re-learn or a power cycle), and Emergency_Begin when the board left Run by itself (the
-e-stop is then latched). After an unsolicited UART-error frame in Run a zero goes out (the
-firmware stops the motors for one control tick only). Timeouts, UART-error retries and
-realigning the board's window are `wire.FramedPort`'s job. If the port fails, pending
-requests fail with `LinkClosed` and the port is reopened with backoff; on the way back up the
-link learns the mode by probing, zero first (Emergency_Begin first if the e-stop is latched).
+poll). What an answer means, and what must go out right after it, is not the link's to
+decide: it tells every exchange and event to its injected `Supervisor` (`supervisor.py`; the
+safety model implements it), which sends the follow-ups through the link's `transact` and
+says whether the velocity slot may go out and what to poll with outside Run. Timeouts,
+UART-error retries and realigning the board's window are `wire.FramedPort`'s job. If the port
+fails, pending requests fail with `LinkClosed` and the port is reopened with backoff; on the
+way back up the supervisor says what to send first (the e-stop if latched, the zero probe).
 The same re-learning follows a stall (the board may have reset) and a `run_on_link` action.
 Everything the link sees is told to one `LinkObserver` (the controller), which turns it into
 events for the outputs.
@@ -30,14 +29,11 @@ from typing import Any, Protocol
 import serial
 
 from p3dx_web.core.logs import RepeatLimiter, os_reason
-from p3dx_web.core.types import Twist
+from p3dx_web.core.types import RobotMode, Twist
 from p3dx_web.link.queue import Job, LinkQueue, fail
+from p3dx_web.link.supervisor import Supervisor, send_retrying
 from p3dx_web.link.wire import FramedPort, LinkClosed, LinkError, LinkEvent, LinkStats, LinkTimeout
-from p3dx_web.safety.followups import Followups, send_retrying
-from p3dx_web.safety.mode import Followup, ModeTracker, RobotMode
 from protocol import (
-    ConfigLed,
-    EmergencyBegin,
     Request,
     Response,
     Result,
@@ -75,40 +71,30 @@ class RobotLink:
     def __init__(
         self,
         url: str,
+        supervisor: Supervisor,
         *,
         baudrate: int = 115200,
         poll_hz: float = 50.0,
         crc: bool = True,
         transaction_timeout: float = 0.05,
-        profile: list[Request] | None = None,
     ) -> None:
         self.url = url
         self._baudrate = baudrate
         self._crc = crc
         self._timeout = transaction_timeout
         self.stats = LinkStats()
-        self.tracker = ModeTracker()
-        self.followups = Followups(self.tracker, list(profile or []), self._latched_by_itself)
+        self.supervisor = supervisor
+        """What the answers mean and what follows them (the safety model)."""
         self.connected = False
         self.ready = False
         """True once the link-up sequence (e-stop, zero probe, profile) has run."""
-        self.estop_latched = False
         self._wire: FramedPort | None = None
         self._queue = LinkQueue(1.0 / poll_hz)
-        self._zero_after_event = False
-        self._mode_lost: RobotMode | None = None
-        """The mode the board was last known in when the link went down (until re-learnt)."""
-        self._learned_once = False
-        self._emergency_polls = 0
-        """Polls made in Emergency: every other one is the Config probe (`_poll_job`)."""
         self._repeats = RepeatLimiter(log)
         self.velocity_provider: VelocityProvider | None = None
         self.velocity_unconfirmed: Callable[[], None] | None = None
         """Called when a SetVelocity drew no Ok (lost, UART error, refused): a zero that was
         meant to stop the robot must go out again, not count as sent."""
-        self.estop_requested: Callable[[str, bool], None] | None = None
-        """Called (link thread) with the reason, and whether the board needs a reset, when the
-        link latched the e-stop by itself."""
         self.observer: LinkObserver | None = None
         """Set once, before start(); told every exchange, state change and wire byte."""
         self.last_error: str | None = None
@@ -120,7 +106,7 @@ class RobotLink:
     @property
     def mode(self) -> RobotMode:
         """The firmware's mode as inferred so far."""
-        return self.tracker.mode
+        return self.supervisor.mode
 
     def start(self) -> None:
         """Start the link thread (it opens the port and keeps it open)."""
@@ -221,29 +207,15 @@ class RobotLink:
         self._learn_mode()
 
     def _learn_mode(self, *, after_action: bool = False) -> None:
-        """Forget the mode, then learn it again: e-stop if latched, zero first, probe, profile.
-
-        After the link lost sight of a board that was not in Config (down, stalled), one
-        found in Config may be driving there (the button's long press meanwhile): it is
-        treated like one that left Run by itself. Not at start-up, nor after an action
-        (a power cycle) that says what the board is."""
-        lost_in = self._mode_lost if self._mode_lost is not None else self.tracker.mode
-        first = not self._learned_once
-        if not first and not after_action and lost_in is not RobotMode.CONFIG:
-            self.followups.left_run_by_itself = True
+        """Forget the mode, then learn it again: what the supervisor says goes out first
+        (after_action: a `run_on_link` action, a power cycle, said what the board is)."""
         if self._wire is not None:
             self._wire.recovered = False
-        self.tracker.reset()
-        self.followups.profile_pending = bool(self.followups.profile)
+        first = self.supervisor.relearn(after_action=after_action)
         self._notify_state()
-        if self.estop_latched:
-            self._execute(Job(EmergencyBegin()))
-        self._execute(Job(RunSetVelocity(0.0, 0.0)))
-        if first and self.tracker.mode is RobotMode.EMERGENCY:
-            # Found in Emergency with no history: it may have left Run into Config before
-            # (the button's long press), and a release would restart its motors there.
-            self.followups.left_run_by_itself = True
-        self._mode_lost, self._learned_once = None, True  # learnt (a drop above keeps them)
+        for request in first:
+            self._execute(Job(request))
+        self.supervisor.learned()
         self.ready = True
         self._queue.next_poll = time.monotonic() + self._queue.period
 
@@ -266,9 +238,7 @@ class RobotLink:
         was_connected = self.connected
         self.connected = self.ready = False
         self._queue.close(LinkClosed(f"serial link {self.url} went down: {exc}"))
-        if was_connected and self._mode_lost is None:
-            self._mode_lost = self.tracker.mode
-        self.tracker.reset()
+        self.supervisor.link_lost()
         if was_connected:
             log.warning("link down on %s: %s (reconnecting)", self.url, os_reason(exc))
             self.stats.reconnects += 1
@@ -285,42 +255,33 @@ class RobotLink:
         self.connected = False
 
     def _velocity_allowed(self) -> bool:
-        return not self.estop_latched and self.tracker.mode is RobotMode.RUN
+        return self.supervisor.velocity_allowed()
 
     def _poll_job(self, now: float) -> Job:
-        mode = self.tracker.mode
-        if mode is RobotMode.UNKNOWN:
-            return Job(RunSetVelocity(0.0, 0.0))
-        if mode is RobotMode.EMERGENCY:
-            # The user button's long press leaves Emergency without a word on the wire: into
-            # Run (a status Ok says so) or into Config, possibly driving (only a Config_*
-            # Ok says so). Both answer NotAvailable while the board stays in Emergency.
-            self._emergency_polls += 1
-            if self._emergency_polls % 2:
-                return Job(self.followups.probe_led)
-        if mode is RobotMode.RUN and self.velocity_provider is not None:
+        request = self.supervisor.poll_request()
+        if request is not None:
+            return Job(request)
+        if self.velocity_provider is not None:
             twist = self.velocity_provider(now)
-            if twist is not None:
+            if twist is not None and (self.supervisor.velocity_allowed()
+                                      or (twist.linear, twist.angular) == (0.0, 0.0)):
                 return Job(RunSetVelocity(twist.linear, twist.angular))
         return Job(RunGetStatus())
 
     def _execute(self, job: Job) -> None:
         """Send job's request (retrying an emergency once), run follow-ups, resolve futures."""
-        mode_before = self.tracker.mode
+        mode_before = self.supervisor.mode
         try:
             answer = send_retrying(job.request, self._transact)
         except BaseException as exc:
             fail(job, LinkClosed(f"serial link {self.url} went down: {exc}"))
             raise
-        self.followups.after(job.request, answer, self._transact)
-        if self._zero_after_event and self.tracker.mode is RobotMode.RUN:
-            self._zero_after_event = False
-            self.followups.run(Followup.ZERO_VELOCITY, self._transact)
-        self._zero_after_event = False
-        if self.tracker.mode is not mode_before:
-            level = logging.DEBUG if self.tracker.mode is RobotMode.UNKNOWN else logging.INFO
-            log.log(level, "mode %s → %s (after %s)", mode_before.value,
-                    self.tracker.mode.value, job.request.type.name)
+        self.supervisor.after(job.request, answer, self._transact)
+        mode = self.supervisor.mode
+        if mode is not mode_before:
+            level = logging.DEBUG if mode is RobotMode.UNKNOWN else logging.INFO
+            log.log(level, "mode %s → %s (after %s)", mode_before.value, mode.value,
+                    job.request.type.name)
             self._notify_state()
         for future in job.futures:
             if future.done():
@@ -330,12 +291,6 @@ class RobotLink:
             else:
                 future.set_result(answer)
 
-    def _latched_by_itself(self, reason: str, needs_reset: bool) -> None:
-        self.estop_latched = True
-        self._queue.drop_velocity("dropped: the board left Run by itself")
-        if self.estop_requested is not None:
-            self.estop_requested(reason, needs_reset)
-
     def _transact(self, request: Request) -> Response | None:
         """One request → one answer through the port (None after a timeout)."""
         assert self._wire is not None
@@ -343,8 +298,6 @@ class RobotLink:
         unconfirmed = answer is None or answer.result != Result.Ok
         if unconfirmed and isinstance(request, RunSetVelocity) and self.velocity_unconfirmed:
             self.velocity_unconfirmed()
-        if answer is not None and isinstance(request, ConfigLed) and answer.result == Result.Ok:
-            self.followups.probe_led = request
         if self.observer is not None:
             self.observer.on_exchange(request, answer, time.time())
         return answer
@@ -356,7 +309,7 @@ class RobotLink:
     def _on_unsolicited(self, frame: Response) -> None:
         event = LinkEvent.of(frame, time.time())
         self.events.append(event)
-        self._zero_after_event = True
+        self.supervisor.unsolicited()
         self._repeats.log(logging.WARNING, f"event:{event.result}",
                           "unsolicited frame from the board: %s", event.result)
         if self.observer is not None:

@@ -34,6 +34,7 @@ from p3dx_web.core.settings import HARDWARE_MAX_ANGULAR, HARDWARE_MAX_LINEAR, Se
 from p3dx_web.core.types import Pose
 from p3dx_web.link.robot_link import LinkClosed
 from p3dx_web.motion.base import Limits, Motion, MotionState
+from p3dx_web.safety import hazards
 from p3dx_web.safety.mode import RobotMode
 
 log = logging.getLogger(__name__)
@@ -164,28 +165,25 @@ class MotionRunner:
     # ---- internals ----
 
     def _refuse_if_unsafe(self) -> None:
-        controller = self.controller
-        if controller.arbiter.latched:
-            raise CommandRefused("the emergency stop is latched; release it first")
-        if not controller.link.connected:
-            raise LinkClosed(f"serial link {controller.link.url} is down")
-        if controller.mode is not RobotMode.RUN:
-            raise CommandRefused(f"a motion needs Run mode; the robot is in "
-                                 f"{controller.mode.value}")
+        """The safety model's one rule, as for /api/velocity (CommandRefused, LinkClosed)."""
+        self.controller.refuse_unless_free()
 
     def _check(self) -> bool:
         """End the running motion if driving is no longer safe; True if it may go on."""
         controller = self.controller
         reason: tuple[MotionState, str] | None = None
         taker = self._taken_over()
-        if controller.arbiter.latched:
+        blocker = controller.model.blocker()
+        if blocker is not None and blocker.code == hazards.ESTOP_LATCHED:
             reason = (MotionState.CANCELLED, "emergency stop")
         elif taker is not None:
             reason = (MotionState.CANCELLED, f"{taker} input took over")
-        elif not controller.link.connected:
+        elif blocker is not None and blocker.code == hazards.LINK_DOWN:
             reason = (MotionState.FAILED, "link lost")
-        elif controller.mode is not RobotMode.RUN:
+        elif blocker is not None and blocker.code == hazards.NOT_RUN:
             reason = (MotionState.FAILED, f"mode changed to {controller.mode.value}")
+        elif blocker is not None:
+            reason = (MotionState.FAILED, blocker.message)
         if reason is not None:
             self._end(*reason)
             return False

@@ -148,7 +148,7 @@ def test_control_is_refused_and_nothing_moves(board: EmulatorHandle, case: str) 
             answer = fox.call("/p3dx/emergency_stop", 1, {"data": True})
         finally:
             fox.close()
-        assert not controller_of(client).arbiter.latched
+        assert not controller_of(client).model.latch.latched
     assert nonzero_commands(board) == []
     assert "failure" in answer and "--foxglove-control" in answer["failure"]
     assert any(s["level"] == 2 and "control from Foxglove is off" in s["message"]
@@ -186,14 +186,14 @@ def test_services_latch_and_release_the_emergency_stop(board: EmulatorHandle) ->
             latched = fox.call("/p3dx/emergency_stop", 1, {"data": True})
             controller = controller_of(client)
             assert latched == {"success": True, "message": "Ok"}
-            assert controller.arbiter.latched
+            assert controller.model.latch.latched
             with board.lock:
                 assert board.emulator.mode.name == "EMERGENCY"
             fox.advertise_twist(7)
             drive(fox, 0.5)
             assert nonzero_commands(board) == []  # latched: nothing moves
             released = fox.call("/p3dx/emergency_stop", 2, {"data": False})
-            assert released["success"] and not controller.arbiter.latched
+            assert released["success"] and not controller.model.latch.latched
             bad = fox.call("/p3dx/emergency_stop", 3, {"data": "yes"})
             assert "failure" in bad
             config = fox.call("/p3dx/config", 4, {})

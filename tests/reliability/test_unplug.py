@@ -7,9 +7,12 @@ the exact order of what goes out when the board comes back.
 
 from __future__ import annotations
 
+from p3dx_web.safety.hazards import Hazard
+
+FOUND_IN_CONFIG = Hazard.FOUND_IN_CONFIG.message
+
 from emulator.transport import EmulatorHandle
 from p3dx_web.control.profile import load_requests
-from p3dx_web.safety.followups import FOUND_IN_CONFIG
 from protocol import MessageType, RunSetVelocity, encode
 from tests.reliability.scenarios import backoff_attempts_bound, to_run, truth_mode, unplug_replug
 from tests.web.conftest import (
@@ -66,7 +69,7 @@ def test_board_reset_while_unplugged_is_stopped_then_released_saying_so_gets_the
             mark = len(board.emulator.received)
         said = client.post("/api/emergency", json={"active": False, "board_reset": True})
         controller = controller_of(client)
-        wait_for(lambda: not controller.link.followups.profile_pending, what="the profile")
+        wait_for(lambda: not controller.model.profile_pending, what="the profile")
         state = client.get("/api/state").json()
         with board.lock:
             later = [f.message for f in list(board.emulator.received)[mark:] if f.message]

@@ -55,7 +55,7 @@ def in_run(ros_client: TestClient, probe: RosProbe) -> None:
     """Every test here starts in Run, released, with nothing driving."""
     probe.ask("halt")
     controller = controller_of(ros_client)
-    if controller.arbiter.latched:
+    if controller.model.latch.latched:
         ros_client.post("/api/emergency", json={"active": False})
     to_run(ros_client)
     wait_for(lambda: controller.arbiter.active_source(time.monotonic()) is None,
@@ -151,7 +151,7 @@ def test_estop_service_latches_ros2_commands_move_nothing_and_release_needs_new_
     controller = controller_of(ros_client)
     answer = probe.ask("call", service="/p3dx/emergency_stop", data=True)
     assert answer == {"success": True, "message": "Ok"}
-    assert controller.arbiter.latched and controller.latch_source == "ros2"
+    assert controller.model.latch.latched and controller.model.latch.source == "ros2"
     wait_for(lambda: controller.mode.value == "emergency", what="firmware in Emergency")
     moves_before = [m for m in sent(ros_board, MessageType.Run_SetVelocity) if m.linear != 0.0]
     bridge = ros_client.app.state.ros2  # type: ignore[attr-defined]
@@ -160,14 +160,14 @@ def test_estop_service_latches_ros2_commands_move_nothing_and_release_needs_new_
     probe.ask("drive", linear=0.3, angular=0.0, hz=20.0)
     wait_for(lambda: bridge.counts["commands_refused"] >= refusals + 20, timeout=60.0,
              what="ROS 2 commands arriving (and refused)")
-    assert controller.arbiter.latched
+    assert controller.model.latch.latched
     moves_after = [m for m in sent(ros_board, MessageType.Run_SetVelocity) if m.linear != 0.0]
     assert moves_after == moves_before
     assert truth(ros_board) == pytest.approx(rest, abs=1e-3)
     probe.ask("halt")
     release = probe.ask("call", service="/p3dx/emergency_stop", data=False)
     assert release == {"success": True, "message": "Ok"}
-    assert not controller.arbiter.latched
+    assert not controller.model.latch.latched
     wait_for(lambda: controller.mode.value == "run", what="back in Run")
 
 

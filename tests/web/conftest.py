@@ -61,7 +61,7 @@ def running_client(settings: Settings) -> Iterator[TestClient]:
         controller: RobotController = client.app.state.controller  # type: ignore[attr-defined]
         wait_for(lambda: controller.link.ready and controller.mode.value != "unknown"
                  and not (controller.mode.value == "config"
-                          and controller.link.followups.profile_pending),
+                          and controller.model.profile_pending),
                  timeout=15.0, what="link up, mode known, the profile pushed if in Config")
         yield client
 

@@ -50,7 +50,7 @@ def run_mode(client: TestClient) -> None:
     """Run mode with fresh odometry (after start-up or a power cycle)."""
     controller = controller_of(client)
     wait_for(lambda: controller.mode.value == "config"
-             and not controller.link.followups.profile_pending, timeout=10,
+             and not controller.model.profile_pending, timeout=10,
              what="the board in Config with its profile")
     assert client.post("/api/mode", json={"mode": "run"}).status_code == 200
     stamp = time.time()

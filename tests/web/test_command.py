@@ -113,17 +113,16 @@ def test_long_gap_ramps_no_more_than_the_cap() -> None:
     assert twist.linear == pytest.approx(CommandArbiter.MAX_RAMP_DT * 1.0)
 
 
-def test_latch_forces_zero_and_release_needs_a_new_command() -> None:
+def test_clear_forces_zero_and_needs_a_new_command() -> None:
+    """The e-stop latch is the safety model's; latching clears the arbiter (this)."""
     arbiter = make_arbiter()
     arbiter.command(TELEOP, 0.4, 0.0, now=0.0)
     assert arbiter.step(0.0) == Twist(0.4, 0.0)
-    arbiter.latch()
+    arbiter.clear()
+    arbiter.mark_zero_pending()
     assert arbiter.step(0.02) == ZERO
-    arbiter.command(TELEOP, 0.4, 0.0, now=0.03)
     assert arbiter.active_source(0.03) is None
     assert arbiter.step(0.04) is None
-    arbiter.unlatch()
-    assert arbiter.step(0.05) is None  # the command given while latched is gone
     arbiter.command(TELEOP, 0.2, 0.0, now=0.06)
     assert arbiter.step(0.06) == Twist(0.2, 0.0)
 

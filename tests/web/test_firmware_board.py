@@ -9,11 +9,15 @@ from collections.abc import Iterator
 import pytest
 from fastapi.testclient import TestClient
 
+from p3dx_web.safety.hazards import Hazard
+
+LEFT_EMERGENCY_INTO_CONFIG = Hazard.LEFT_EMERGENCY_INTO_CONFIG.message
+LONG_PRESS_IN_CONFIG = Hazard.LONG_PRESS_IN_CONFIG.message
+
 from emulator import Emulator, EmulatorConfig, Mode
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.app import create_app
 from p3dx_web.core.settings import Settings
-from p3dx_web.safety.followups import LEFT_EMERGENCY_INTO_CONFIG, LONG_PRESS_IN_CONFIG
 from protocol import ConfigLed, MessageType, ModeChangeRun, Result, encode
 
 from .conftest import (

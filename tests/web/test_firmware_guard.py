@@ -10,7 +10,7 @@ from fastapi.testclient import TestClient
 
 from emulator import Mode
 from emulator.transport import EmulatorHandle
-from p3dx_web.safety.firmware_guard import DEFAULT_GAINS
+from p3dx_web.safety.hazards import POWER_UP_GAINS as DEFAULT_GAINS
 from protocol import DEFAULT_PID, MessageType
 
 from .conftest import (

@@ -15,6 +15,7 @@ from p3dx_web.core.types import Twist
 from p3dx_web.link.robot_link import LinkClosed, LinkTimeout, RobotLink
 from p3dx_web.link.wire import LinkEvent
 from p3dx_web.safety.mode import STATUS_TYPES, RobotMode
+from p3dx_web.safety.model import BoardModel
 from protocol import ModeChangeRun, Request, Response, Result
 
 from .conftest import wait_for
@@ -48,7 +49,7 @@ def tcp_board() -> Iterator[EmulatorHandle]:
 
 
 def started(url: str) -> RobotLink:
-    link = RobotLink(url, profile=load_requests(DEMO_PROFILE_PATH))
+    link = RobotLink(url, BoardModel(load_requests(DEMO_PROFILE_PATH)))
     link.start()
     wait_for(lambda: link.ready, what="link up")
     return link

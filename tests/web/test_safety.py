@@ -13,9 +13,12 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
+from p3dx_web.safety.hazards import Hazard
+
+FOUND_IN_CONFIG = Hazard.FOUND_IN_CONFIG.message
+
 from emulator import Mode
 from emulator.transport import EmulatorHandle
-from p3dx_web.safety.followups import FOUND_IN_CONFIG
 from protocol import MessageType
 
 from .conftest import controller_of, live_server, received_types, sent, server_settings, wait_for
@@ -86,7 +89,7 @@ def test_board_reset_while_unplugged_is_found_in_config_and_stopped(
     board.replug(reset=True)
     wait_for(lambda: controller.link.ready and controller.mode.value != "unknown", what="link")
     assert controller.mode.value == "emergency" and board.emulator.mode is Mode.EMERGENCY
-    assert controller.health.needs_reset == FOUND_IN_CONFIG
+    assert controller.model.hazard is Hazard.FOUND_IN_CONFIG
     assert sent(board, MessageType.Config_PID) == []  # the reset board: nothing while it may drive
 
 

@@ -20,7 +20,6 @@ from p3dx_web.core.schemas import (
     VelocityAnswer,
     VelocityRequest,
 )
-from p3dx_web.safety.followups import MAY_DRIVE_REASONS
 from protocol import Result
 
 router = APIRouter(prefix="/api", tags=["control"])
@@ -44,7 +43,8 @@ async def set_mode(body: ModeRequest, controller: Controller,
     if answer is None:
         return ModeAnswer(result=Result.Ok.name, code=int(Result.Ok),
                           note=actions.already(body.mode))
-    answer = ok_or_raise(answer, controller.health.needs_reset)
+    hazard = controller.model.hazard
+    answer = ok_or_raise(answer, hazard.message if hazard is not None else None)
     return ModeAnswer(**result_body(answer))  # type: ignore[arg-type]
 
 
@@ -79,7 +79,7 @@ async def emergency(body: EmergencyRequest, controller: Controller) -> Any:
     again = actions.stopped_again(controller, body.active)
     if again is not None:  # the release took it somewhere unsafe: stopped again
         out["detail"] = again
-        out["board_reset_needed"] = again in MAY_DRIVE_REASONS
+        out["board_reset_needed"] = actions.needs_board_reset(controller)
         return JSONResponse(out, status_code=409)
     return out
 
@@ -106,11 +106,11 @@ async def velocity(
         raise RequestValidationError(errors)
     answer = ok_or_raise(await controller.command(REST, body.linear, body.angular))
     wire = controller.wire_command
-    warning = controller.health.warning
+    model = controller.model
     return VelocityAnswer(
         **result_body(answer),  # type: ignore[arg-type]
         command=Command(linear=wire.linear, angular=wire.angular, source=wire.source),
-        driving=controller.arbiter.output_source == REST,
-        configured=controller.health.configured,
-        warning=warning,
+        driving=controller.arbiter.output_source == REST and model.wheels.follow is not False,
+        configured=model.config.configured,
+        warning=model.drive_warning(),
     )

@@ -44,6 +44,7 @@ async def state(request: Request, controller: Controller) -> dict[str, Any]:
     `firmware`) and `odometry_age` (s since the last status answer; null before the first),
     accepted config, command, e-stop; in demo the ground truth and the drift."""
     link = controller.link
+    board = controller.board_state()
     command = controller.wire_command
     return {
         "mode": controller.mode.value,
@@ -59,9 +60,12 @@ async def state(request: Request, controller: Controller) -> dict[str, Any]:
                     "source": command.source},
         "emergency": controller.emergency_state(),
         "firmware": controller.settings.firmware,
-        "configured": controller.health.configured,
-        "needs_reset": controller.health.needs_reset,
-        "warnings": controller.warnings(),
+        "configured": board.configured,
+        "needs_reset": (board.hazard.message if board.hazard is not None
+                        and board.hazard.needs_reset else None),
+        "blocker": None if board.blocker is None else board.blocker.as_dict(),
+        "board": board.as_dict(),
+        "warnings": list(board.warnings),
         "driver": controller.driver,
         "odometry_clients": request.app.state.odometry_fanout.clients,
         **demo_truth(request, controller.latest_odometry),
