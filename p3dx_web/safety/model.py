@@ -240,12 +240,12 @@ class BoardModel:
 
     def after(self, request: Request, answer: Response | None, transact: Transact) -> None:
         """Learn from one exchange, then send whatever it calls for."""
-        released = False
+        released = stale = False
         if request.type is MessageType.Emergency_End and answer is not None:
             with self._lock:
                 if self._release_of is not None and self._release_of == self.latch.generation:
                     self.latch, released = Latch(False, None, self.latch.generation), True
-                self._release_of = None
+                stale, self._release_of = not released, None
             if released:
                 if self.hazard is not None and not self.hazard.needs_reset:
                     self.hazard = None
@@ -254,7 +254,7 @@ class BoardModel:
         before = self.tracker.mode
         send = self._sender(transact)
         self._run(self.tracker.observe(request.type, answer), send)
-        self._guard(before, released, send)
+        self._guard(before, released, send, stale=stale)
         if self._zero_after_event and self.tracker.mode is M.RUN:
             self._run(Followup.ZERO_VELOCITY, send)
         self._zero_after_event = False
@@ -268,10 +268,14 @@ class BoardModel:
             return answer
         return send
 
-    def _guard(self, before: RobotMode, released: bool, send: Transact) -> None:
-        """The rules on top of the table, after one exchange and its follow-ups."""
+    def _guard(self, before: RobotMode, released: bool, send: Transact, *,
+               stale: bool = False) -> None:
+        """The rules on top of the table, after one exchange and its follow-ups (stale: our
+        own release, overtaken by a newer latch, which stands)."""
         mode = self.tracker.mode
-        if self.left_run and mode is M.CONFIG and (released or before is not M.CONFIG):
+        if stale and self.latch.latched and mode is not M.EMERGENCY:
+            self._stop(send)
+        elif self.left_run and mode is M.CONFIG and (released or before is not M.CONFIG):
             # Found in Config while it may be driving there: stop it before anything else.
             # An Emergency_End answered NotAvailable proves nothing: a long press out of
             # Emergency into Config answers it just like a reset.
@@ -324,8 +328,11 @@ class BoardModel:
             self.latch = Latch(True, "firmware", self.latch.generation + 1)
         self._set_hazard(hazard)
         self._tell_latch(True, "firmware")
-        if send is None:
-            return
+        if send is not None:
+            self._stop(send, hazard)
+
+    def _stop(self, send: Transact, hazard: Hazard | None = None) -> None:
+        """Zero (in Run, if it holds a setpoint), then Emergency_Begin."""
         if self.tracker.mode is M.RUN and self.setpoint.moving:
             self.tracker.observe(MessageType.Run_SetVelocity, send(RunSetVelocity(0.0, 0.0)))
         answer = send_retrying(EmergencyBegin(), send)
