@@ -7,12 +7,9 @@ the exact order of what goes out when the board comes back.
 
 from __future__ import annotations
 
-from p3dx_web.safety.hazards import Hazard
-
-FOUND_IN_CONFIG = Hazard.FOUND_IN_CONFIG.message
-
 from emulator.transport import EmulatorHandle
 from p3dx_web.control.profile import load_requests
+from p3dx_web.safety.hazards import Hazard
 from protocol import MessageType, RunSetVelocity, encode
 from tests.reliability.scenarios import backoff_attempts_bound, to_run, truth_mode, unplug_replug
 from tests.web.conftest import (
@@ -77,7 +74,8 @@ def test_board_reset_while_unplugged_is_stopped_then_released_saying_so_gets_the
     assert kinds[:3] == [MessageType.Run_SetVelocity, MessageType.Config_LED,  # zero, probe
                          MessageType.Emergency_Begin]
     assert MessageType.Config_Robot not in kinds[:3]  # nothing configured while it may drive
-    assert caught["needs_reset"] == FOUND_IN_CONFIG and caught["emergency"]["latched"]
+    assert caught["needs_reset"] == Hazard.FOUND_IN_CONFIG.message
+    assert caught["emergency"]["latched"]
     assert unsaid.status_code == 409 and unsaid.json()["sent"] is False
     assert said.status_code == 200, said.text
     kinds_later = [m.type for m in later]

@@ -9,15 +9,11 @@ from collections.abc import Iterator
 import pytest
 from fastapi.testclient import TestClient
 
-from p3dx_web.safety.hazards import Hazard
-
-LEFT_EMERGENCY_INTO_CONFIG = Hazard.LEFT_EMERGENCY_INTO_CONFIG.message
-LONG_PRESS_IN_CONFIG = Hazard.LONG_PRESS_IN_CONFIG.message
-
 from emulator import Emulator, EmulatorConfig, Mode
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.app import create_app
 from p3dx_web.core.settings import Settings
+from p3dx_web.safety.hazards import Hazard
 from protocol import ConfigLed, MessageType, ModeChangeRun, Result, encode
 
 from .conftest import (
@@ -110,8 +106,9 @@ def test_long_press_in_run_is_stopped_with_emergency_begin_and_latched(
     assert "long press" in str(notice["message"])
     assert refused.status_code == 409
     assert release.status_code == 409 and release.json()["sent"] is False
-    assert LONG_PRESS_IN_CONFIG in release.json()["detail"]
-    assert after["emergency"]["latched"] is True and after["needs_reset"] == LONG_PRESS_IN_CONFIG
+    assert Hazard.LONG_PRESS_IN_CONFIG.message in release.json()["detail"]
+    assert after["emergency"]["latched"] is True
+    assert after["needs_reset"] == Hazard.LONG_PRESS_IN_CONFIG.message
     assert board.emulator.mode is Mode.EMERGENCY
     types = received_types(board)
     assert types.count(MessageType.Emergency_Begin) == 1
@@ -153,7 +150,7 @@ def test_a_second_long_press_in_emergency_is_caught_and_only_a_said_reset_releas
         with board.lock:
             mode, speeds = board.emulator.mode, board.emulator.wheel_speeds
             setpoints = board.emulator.setpoints
-    assert caught["needs_reset"] == LEFT_EMERGENCY_INTO_CONFIG
+    assert caught["needs_reset"] == Hazard.LEFT_EMERGENCY_INTO_CONFIG.message
     assert caught["emergency"]["latched"] is True
     assert unsaid.status_code == 409 and unsaid.json()["board_reset_needed"] is True
     assert unsaid.json()["sent"] is False and after_unsaid == before_unsaid  # not on the wire

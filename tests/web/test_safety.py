@@ -13,12 +13,9 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
-from p3dx_web.safety.hazards import Hazard
-
-FOUND_IN_CONFIG = Hazard.FOUND_IN_CONFIG.message
-
 from emulator import Mode
 from emulator.transport import EmulatorHandle
+from p3dx_web.safety.hazards import Hazard
 from protocol import MessageType
 
 from .conftest import controller_of, live_server, received_types, sent, server_settings, wait_for

@@ -15,9 +15,9 @@ from websockets.sync.client import connect
 from emulator import Emulator, EmulatorConfig, Mode
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.serving import serve_in_thread
-from protocol import RunSetVelocity
+from protocol import MessageType, RunSetVelocity
 
-from .conftest import controller_of, running_client, server_settings, wait_for
+from .conftest import controller_of, running_client, sent, server_settings, wait_for
 
 
 def setpoints(board: EmulatorHandle) -> tuple[float, float]:
@@ -59,13 +59,20 @@ def test_button_long_press_after_the_driver_left_during_emergency_zeroes_the_set
             board.emulator.press_user_button()  # short press: Emergency, setpoint kept
         wait_for(lambda: httpx.get(base_url + "/api/state").json()["mode"] == "emergency",
                  what="the server to see the Emergency")
-    # The driver's tab closed while in Emergency; then someone holds the button.
+    # The driver's tab closed while in Emergency; then someone holds the button. The server
+    # latched that Emergency (it did not ask for it), so the board leaving it is stopped
+    # again at once: zero, then Emergency_Begin.
     time.sleep(0.2)
+    stops = len(sent(board, MessageType.Emergency_Begin))
     with board.lock:
         board.emulator.press_user_button(long=True)
-    wait_for(lambda: board_mode(board) is Mode.RUN and setpoints(board) == (0.0, 0.0),
-             timeout=3.0, what="the setpoint zeroed after the long press")
-    wait_for(lambda: httpx.get(base_url + "/api/state").json()["mode"] == "run", what="run")
+    wait_for(lambda: len(sent(board, MessageType.Emergency_Begin)) > stops, timeout=5.0,
+             what="Emergency_Begin again after the long press")
+    wait_for(lambda: board_mode(board) is Mode.EMERGENCY and setpoints(board) == (0.0, 0.0),
+             timeout=3.0, what="the board stopped again, its setpoint zero")
+    state = httpx.get(base_url + "/api/state").json()
+    assert state["mode"] == "emergency" and state["emergency"]["latched"] is True
+    assert state["emergency"]["source"] == "firmware"
 
 
 def test_a_zero_the_board_did_not_take_is_sent_again() -> None:
