@@ -33,6 +33,8 @@ const state = {
   framesPerSecond: null,
   sceneHasKeys: false,
   lastSentWasZero: true,
+  blocker: { code: "unknown", message: "waiting for the server's state" },
+  warnings: [],
 };
 
 const events = new EventLog($("event-list"));
@@ -49,6 +51,7 @@ const teleopSocket = new ReconnectingSocket("/ws/teleop", {
     if (state.teleopOpen) events.add("link", "Lost the server — reconnecting");
     state.teleopOpen = false;
     lastTeleopState = null;
+    state.blocker = { code: "unknown", message: "waiting for the server's state" };
     sender.stop({ sendZero: false });
     render();
   },
@@ -57,13 +60,9 @@ const teleopSocket = new ReconnectingSocket("/ws/teleop", {
 
 /** Whether this page may put a velocity command on the wire right now. */
 function canDrive() {
-  return (
-    state.teleopOpen &&
-    state.robotConnected &&
-    state.mode === "run" &&
-    !state.emergency &&
-    (state.youDrive || state.driver === null)
-  );
+  // The server says whether the robot may drive (`blocker`); the page adds only its own
+  // connection and the driver's seat.
+  return state.teleopOpen && !state.blocker && (state.youDrive || state.driver === null);
 }
 
 const speedSlider = $("speed-limit");
@@ -123,6 +122,8 @@ function onTeleopMessage(message) {
     state.youDrive = Boolean(message.you_drive);
     state.robotConnected = Boolean(message.connected);
     state.stalled = Boolean(message.stalled);
+    state.blocker = message.blocker ?? null;
+    state.warnings = message.warnings ?? [];
     if ("emergency_source" in message) state.emergencySource = message.emergency_source;
     logStateChanges(message);
     motionPanel.update(message.motion);
@@ -187,7 +188,9 @@ async function releaseEmergency() {
   // reset since (the wire cannot tell a reset from the button's long press).
   if (result.status === 409 && result.body?.board_reset_needed &&
       window.confirm(`${result.body.detail}\n\nHas the board been reset (power-cycled) since? ` +
-                     "OK releases the e-stop.")) {
+                     "OK releases the e-stop. If it has NOT really been reset, its motors may " +
+                     "drive the wheels in Config at the setpoint it still holds, with no " +
+                     "watchdog, and only a new e-stop can stop them.")) {
     result = await callApi("POST", "/api/emergency", { ...release, board_reset: true });
   }
   if (!result.ok) refused(`Release: ${describeResult(result)}`);
@@ -250,6 +253,8 @@ async function pollState() {
     }
     if (!state.emergency) estopEntry = null;
   }
+  if ("blocker" in body) state.blocker = body.blocker;
+  if (Array.isArray(body.warnings)) state.warnings = body.warnings;
   if (state.link) {
     state.robotConnected = Boolean(state.link.connected);
     const now = performance.now();
@@ -336,6 +341,9 @@ function render() {
 
   $("mode-hint").textContent = driveHint(state);
   $("mode-hint").hidden = $("mode-hint").textContent === "";
+  const warnings = $("board-warnings");
+  warnings.textContent = (state.warnings ?? []).join(" · ");
+  warnings.hidden = warnings.textContent === "";
   $("speed-value").textContent = `${Number(speedSlider.value).toFixed(2)} m/s`;
 
   const link = state.link;

@@ -56,6 +56,7 @@ export function stateChanges(before, after, describeSource) {
 
 /** The entry for an unsolicited frame from the board ({"type": "event", "kind": ...}). */
 export function boardEventText(event) {
+  if (event.message) return event.message; // the server's own words (estop_latched, …)
   const names = { fault_pin: "motor driver fault pin", uart_error: "UART error on the board" };
   const name = names[event.kind] ?? event.kind ?? "event";
   const detail = event.result ? ` (${event.result})` : "";

@@ -1,24 +1,33 @@
 // What the page tells the operator, in words: why it cannot drive, who latched the e-stop,
-// and where the 3D scene is embedded from. Pure functions of the page's state.
+// and where the 3D scene is embedded from. Pure functions of the page's state. Whether the
+// robot may drive is the server's to say (`state.blocker`, its reason code and message):
+// the page only shows it, and decides nothing of its own but its connection and seat.
+
+/** The server's words for a blocker, short, for the codes the page names by itself. */
+const SHORT = {
+  link_down: "no link to the robot",
+  estop_latched: "e-stop latched",
+};
 
 /** Why this page cannot drive now, short (empty when it can, or when another client drives). */
 export function driveBlocker(state) {
   if (!state.teleopOpen) return "not connected to the server";
-  if (!state.robotConnected) return "no link to the robot";
-  if (state.emergency) return "e-stop latched";
-  if (state.mode === "config") return "Config mode (press Run)";
-  if (state.mode !== "run") return `mode ${state.mode}`;
-  return "";
+  const blocker = state.blocker;
+  if (!blocker) return "";
+  if (blocker.code === "not_run" && state.mode === "config") return "Config mode (press Run)";
+  return SHORT[blocker.code] ?? blocker.message;
 }
 
 /** What keeps the operator from driving right now, in words (empty when they can). */
 export function driveHint(state) {
   if (state.sceneHasKeys) return "Keys are going to the 3D scene — taking them back…";
   if (!state.teleopOpen) return "Disconnected from the server";
-  if (!state.robotConnected) return "No link to the robot";
-  if (state.emergency) return ""; // the emergency banner says it
-  if (state.mode === "config") return "Config mode — switch to Run to drive";
-  if (state.mode !== "run") return `Mode ${state.mode} — switch to Run to drive`;
+  const blocker = state.blocker;
+  if (blocker?.code === "estop_latched") return ""; // the emergency banner says it
+  if (blocker?.code === "not_run" && state.mode === "config") {
+    return "Config mode — switch to Run to drive";
+  }
+  if (blocker) return blocker.message;
   if (state.driver !== null && !state.youDrive) return "Another client drives — Take over";
   if (!document.hasFocus()) return "Keyboard paused — click the panel to drive with the keys";
   return "";

@@ -193,13 +193,15 @@ class TeleopHub:
         """The state message as client sees it."""
         controller = self.controller
         emergency = controller.emergency_state()
+        board = controller.board_state()
         return {
             "type": "state", "mode": controller.mode.value,
             "emergency": emergency["active"], "emergency_source": emergency["source"],
             "driver": self.seat.driver, "you": client, "you_drive": self.seat.driver == client,
             "connected": controller.link.connected,
             "stalled": controller.link.stats.stalled,
-            "warnings": controller.warnings(),
+            "warnings": list(board.warnings),
+            "blocker": None if board.blocker is None else board.blocker.as_dict(),
             "motion": controller.motion,
         }
 
