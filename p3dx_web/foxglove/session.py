@@ -191,8 +191,10 @@ class FoxgloveSession:
         try:
             self._commanded = True  # the arbiter clamps it to those limits
             consume(self.hub.controller.command(FOXGLOVE, linear, angular))
-        except (CommandRefused, LinkClosed) as exc:
-            self.warn("refused", wsproto.WARNING, f"command refused: {exc}")
+        except CommandRefused as exc:  # the safety model's blocker, as REST answers it
+            self.warn("refused", wsproto.WARNING, f"command refused ({exc.code}): {exc}")
+        except LinkClosed as exc:
+            self.warn("refused", wsproto.WARNING, f"command refused (link_down): {exc}")
 
     def _check_rate(self) -> None:
         """Tell the operator when the panel publishes slower than the command timeout."""

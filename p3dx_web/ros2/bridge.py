@@ -185,7 +185,8 @@ class Ros2Bridge:
             reply.update(ok=False, result="Invalid", detail="; ".join(
                 f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()))
         except CommandRefused as exc:
-            reply.update(ok=False, result=Result.Error_Command_NotAvailable.name, detail=str(exc))
+            reply.update(ok=False, result=Result.Error_Command_NotAvailable.name, detail=str(exc),
+                         reason=exc.code)
         except LinkClosed as exc:
             reply.update(ok=False, result="LinkDown", detail=str(exc))
         except LinkTimeout as exc:
@@ -246,6 +247,7 @@ class Ros2Bridge:
         values: dict[str, Any] = {
             "connected": link.connected, "mode": mode, "estop_active": estop["active"],
             "estop_latched": estop["latched"], "estop_source": estop["source"],
+            "blocker": blocker.code if (blocker := self.controller.model.blocker()) else "",
             **stats, **self.counts}
         return {"t": "diag", "level": level, "message": text, "hardware_id": link.url,
                 "values": values}
