@@ -26,6 +26,7 @@ from p3dx_web.control.controller import CommandRefused, RobotController, consume
 from p3dx_web.core import events
 from p3dx_web.core.schemas import VelocityRequest
 from p3dx_web.link.robot_link import LinkClosed
+from p3dx_web.safety.knowledge import BoardState
 
 router = APIRouter(tags=["websocket"])
 ODOMETRY_QUEUE_SIZE = 16
@@ -183,17 +184,17 @@ class TeleopHub:
         """State change → state message; unsolicited frame → event message."""
         if isinstance(event, events.LinkNotice):
             self.broadcast_event(event.event)
-        else:
-            self.broadcast()
+        else:  # StateChanged: the model's snapshot it carries is what every client is told
+            self.broadcast(getattr(event, "board", None))
 
     def stop(self) -> None:
         """Nothing held beyond the clients' own sockets."""
 
-    def state_for(self, client: str) -> dict[str, Any]:
-        """The state message as client sees it."""
+    def state_for(self, client: str, board: BoardState | None = None) -> dict[str, Any]:
+        """The state message as client sees it (board: the model's snapshot; now if None)."""
         controller = self.controller
         emergency = controller.emergency_state()
-        board = controller.board_state()
+        board = board or controller.board_state()
         return {
             "type": "state", "mode": controller.mode.value,
             "emergency": emergency["active"], "emergency_source": emergency["source"],
@@ -205,11 +206,11 @@ class TeleopHub:
             "motion": controller.motion,
         }
 
-    def broadcast(self) -> None:
+    def broadcast(self, board: BoardState | None = None) -> None:
         """Queue a fresh state message for every client."""
         self.controller.driver = self.seat.driver
         for client, outbox in self.outboxes.items():
-            outbox.put_nowait(self.state_for(client))
+            outbox.put_nowait(self.state_for(client, board))
 
     def broadcast_event(self, event: dict[str, Any]) -> None:
         """Tell every client about an unsolicited frame from the board (fault pin, UART error)."""

@@ -75,19 +75,19 @@ def with_robot(text: str, robot: ConfigRobot) -> str:
 class ProfileStore:
     """The link's profile and, with --profile, its file: both get a corrected Config_Robot."""
 
-    def __init__(self, followups: BoardModel, path: Path | None) -> None:
-        self.followups = followups
+    def __init__(self, model: BoardModel, path: Path | None) -> None:
+        self.model = model
         self.path = path
 
     def robot(self) -> ConfigRobot | None:
         """The Config_Robot the board gets at its next Config, if the profile has one."""
-        return next((r for r in self.followups.profile if isinstance(r, ConfigRobot)), None)
+        return next((r for r in self.model.profile if isinstance(r, ConfigRobot)), None)
 
     def text(self) -> str:
         """The profile as TOML: the file's text when there is one, else rendered."""
         if self.path is not None:
             return self.path.read_text()
-        return render(self.followups.profile)
+        return render(self.model.profile)
 
     def set_robot(self, robot: ConfigRobot) -> Path | None:
         """Use robot from the board's next Config on; the file written back, if any.
@@ -107,6 +107,6 @@ class ProfileStore:
             finally:
                 fresh.unlink(missing_ok=True)
             written = self.path
-        profile = [r for r in self.followups.profile if not isinstance(r, ConfigRobot)]
-        self.followups.profile = [robot, *profile]  # one reference swap: the link reads it whole
+        profile = [r for r in self.model.profile if not isinstance(r, ConfigRobot)]
+        self.model.profile = [robot, *profile]  # one reference swap: the link reads it whole
         return written
