@@ -342,8 +342,11 @@ function render() {
   $("mode-hint").textContent = driveHint(state);
   $("mode-hint").hidden = $("mode-hint").textContent === "";
   const warnings = $("board-warnings");
-  warnings.textContent = (state.warnings ?? []).join(" · ");
-  warnings.hidden = warnings.textContent === "";
+  const warningText = (state.warnings ?? []).join(" · ");
+  if (warnings.textContent !== warningText) {  // touch the DOM only on a change
+    warnings.textContent = warningText;
+    warnings.hidden = warningText === "";
+  }
   $("speed-value").textContent = `${Number(speedSlider.value).toFixed(2)} m/s`;
 
   const link = state.link;
