@@ -193,10 +193,13 @@ class VelocityAnswer(ResultBody):
     """The firmware's answer to the SetVelocity that carried a command, and what was sent."""
 
     command: Command
-    driving: bool = Field(description="false when a higher-priority source drives instead")
+    driving: bool = Field(description=(
+        "false when a higher-priority source drives instead, or while the wheels do not "
+        "follow the command (`warning` says so)"))
     configured: bool | None = Field(None, description=(
-        "false: the PID gains in force are the firmware's power-up defaults, which do not move "
-        "the robot; null: unknown (not set since the server found the board)"))
+        "false: the PID gains in force are the firmware's power-up defaults (after a known "
+        "reset, or set so), which barely move the robot; null: unknown (not set since the "
+        "server started)"))
     warning: str | None = Field(None, description="why the robot may not move, if it may not")
 
 
