@@ -19,10 +19,10 @@ from typing import Any
 
 import httpx
 
-from p3dx_web.motion.runner import server_limits
 from p3dx_web.core.settings import Settings
 from p3dx_web.core.types import Pose
 from p3dx_web.motion.pursuit import FollowPath
+from p3dx_web.motion.runner import server_limits
 
 from .common import Row
 from .rig import ROOT, DemoProcess, back_to_run, enter_run

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from emulator.transport import EmulatorHandle
 from p3dx_web.control.profile import load_requests
-from p3dx_web.safety.followups import FOUND_IN_CONFIG
+from p3dx_web.safety.hazards import Hazard
 from protocol import MessageType, RunSetVelocity, encode
 from tests.reliability.scenarios import backoff_attempts_bound, to_run, truth_mode, unplug_replug
 from tests.web.conftest import (
@@ -66,7 +66,7 @@ def test_board_reset_while_unplugged_is_stopped_then_released_saying_so_gets_the
             mark = len(board.emulator.received)
         said = client.post("/api/emergency", json={"active": False, "board_reset": True})
         controller = controller_of(client)
-        wait_for(lambda: not controller.link.followups.profile_pending, what="the profile")
+        wait_for(lambda: not controller.model.profile_pending, what="the profile")
         state = client.get("/api/state").json()
         with board.lock:
             later = [f.message for f in list(board.emulator.received)[mark:] if f.message]
@@ -74,7 +74,8 @@ def test_board_reset_while_unplugged_is_stopped_then_released_saying_so_gets_the
     assert kinds[:3] == [MessageType.Run_SetVelocity, MessageType.Config_LED,  # zero, probe
                          MessageType.Emergency_Begin]
     assert MessageType.Config_Robot not in kinds[:3]  # nothing configured while it may drive
-    assert caught["needs_reset"] == FOUND_IN_CONFIG and caught["emergency"]["latched"]
+    assert caught["needs_reset"] == Hazard.FOUND_IN_CONFIG.message
+    assert caught["emergency"]["latched"]
     assert unsaid.status_code == 409 and unsaid.json()["sent"] is False
     assert said.status_code == 200, said.text
     kinds_later = [m.type for m in later]

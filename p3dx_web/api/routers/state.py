@@ -47,6 +47,7 @@ async def state(request: Request, controller: Controller,
     answer; null before the first), accepted config, command, e-stop; in demo the ground
     truth and the drift."""
     link = controller.link
+    board = controller.board_state()
     command = controller.wire_command
     odometry = current_odometry(controller, settings)
     return {
@@ -63,9 +64,12 @@ async def state(request: Request, controller: Controller,
                     "source": command.source},
         "emergency": controller.emergency_state(),
         "firmware": controller.settings.firmware,
-        "configured": controller.health.configured,
-        "needs_reset": controller.health.needs_reset,
-        "warnings": controller.warnings(),
+        "configured": board.configured,
+        "needs_reset": (board.hazard.message if board.hazard is not None
+                        and board.hazard.needs_reset else None),
+        "blocker": None if board.blocker is None else board.blocker.as_dict(),
+        "board": board.as_dict(),
+        "warnings": list(board.warnings),
         "driver": controller.driver,
         "odometry_clients": request.app.state.odometry_fanout.clients,
         **demo_truth(request, odometry),
