@@ -156,15 +156,16 @@ def test_a_velocity_queued_before_the_estop_never_reaches_the_board(
     with board.lock:
         start = len(board.emulator.received)
     link = app.state.controller.link
+    queue = link._queue
     link.pause(True)  # the link is busy: the command waits in the velocity slot
     try:
         command = threading.Thread(target=post, args=(
             "velocity", "/api/velocity", {"linear": 0.5, "angular": 0.0}))
         command.start()
-        time.sleep(0.2)
+        wait_for(lambda: queue._velocity is not None, 10.0, "the command in the velocity slot")
         estop = threading.Thread(target=post, args=("estop", "/api/emergency", {"active": True}))
         estop.start()
-        time.sleep(0.2)
+        wait_for(queue.urgent_waiting, 10.0, "the e-stop queued ahead of it")
     finally:
         link.pause(False)
     command.join(10)
