@@ -104,10 +104,31 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
-async def on_validation_error(_: Request, exc: Exception) -> JSONResponse:
+NOT_AN_OBJECT = frozenset({"model_attributes_type", "model_type", "dict_type"})
+
+
+def _body_hint(request: Request, error: dict[str, Any]) -> dict[str, Any]:
+    """error, with a plain message when the body as a whole is missing or not a JSON object
+    (pydantic's says "a valid dictionary or object to extract fields from")."""
+    if tuple(error.get("loc", ())) != ("body",):
+        return error
+    media = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if error.get("type") == "missing":
+        return {**error, "msg": "a JSON object body is expected, and none was sent"}
+    if error.get("type") not in NOT_AN_OBJECT:
+        return error
+    if media != "application/json":
+        sent = f"Content-Type {media}" if media else "no Content-Type"
+        return {**error, "msg": f"a JSON body is expected (Content-Type: application/json); "
+                                f"this request has {sent}"}
+    return {**error, "msg": "the body must be a JSON object ({...})"}
+
+
+async def on_validation_error(request: Request, exc: Exception) -> JSONResponse:
     """422 listing what is wrong, even when the bad input was NaN or infinity."""
     assert isinstance(exc, RequestValidationError)
-    detail = _json_safe(jsonable_encoder(exc.errors(), custom_encoder={Exception: str}))
+    errors = [_body_hint(request, dict(error)) for error in exc.errors()]
+    detail = _json_safe(jsonable_encoder(errors, custom_encoder={Exception: str}))
     json.dumps(detail, allow_nan=False)
     return JSONResponse({"detail": detail}, status_code=422)
 

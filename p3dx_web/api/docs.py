@@ -7,12 +7,13 @@ OpenAPI has no WebSockets, so their messages are described in the API descriptio
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import fastapi_offline
 from fastapi import FastAPI
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
-from fastapi.responses import HTMLResponse
+from fastapi.responses import HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 DOCS_CSP = ("default-src 'self'; script-src 'self' 'unsafe-inline'; "
@@ -22,6 +23,10 @@ DOCS_CSP = ("default-src 'self'; script-src 'self' 'unsafe-inline'; "
 CDN, for one): a robot's network has no outside, and a docs page must not try."""
 ASSETS_URL = "/docs-assets"
 ASSETS_DIR = Path(fastapi_offline.__file__).with_name("static")
+REDOC_JS_URL = "/docs-offline/redoc.standalone.js"
+REDOC_LOGO = "https://cdn.redoc.ly/redoc/logo-mini.svg"
+"""The one outside address ReDoc's bundle loads by itself (its sidebar's "API docs by
+Redocly" logo): served with the local favicon in its place."""
 
 API_DESCRIPTION = """\
 Pioneer-3DX dashboard and teleoperation API. SI units, ROS conventions (REP-103: x forward,
@@ -47,8 +52,10 @@ One message per status answer from the board (up to the poll rate):
 ```
 
 `stamp` is Unix time (s) of the answer; `command` is the velocity last put on the wire and
-its source (`teleop`, `rest`, `server` or null). While the board answers no status (in
-Emergency, or with the link down) no message comes: `GET /api/state` gives
+its source: `teleop` (a dashboard or `/ws/teleop`), `ros2` (`--ros2`'s command topic),
+`foxglove` (Foxglove live's teleop), `motion` (a motion the server runs, `POST /api/motion`),
+`rest` (`POST /api/velocity`), `server` (the server's own zero) or null. While the board
+answers no status (in Emergency, or with the link down) no message comes: `GET /api/state` gives
 `odometry_age`, the seconds since the last one. A client that stops reading loses the
 oldest messages and is dropped after 5 s stuck.
 
@@ -72,6 +79,11 @@ Receive:
   drives, not in Run, e-stop latched, beyond the limits); nothing was sent;
 - `{"type": "event", "kind": "fault_pin"|"uart_error", ...}` — an unsolicited frame from
   the board.
+- `{"type": "history", "boot": "<server run id>", "events": [...]}` — first the recent
+  history, oldest first (up to 50 entries), then each new entry as it happens. An entry has
+  `seq` (rising within one `boot`), `stamp` (Unix s) and `kind`: `link` (`connected`,
+  `reason`), `stall` (`stalled`: the board went silent / answers again), `mode` (`mode`,
+  `previous`), `estop` (`latched`, `source`) or `board` (`event`: as the event message).
 """
 
 TAGS = [
@@ -102,9 +114,21 @@ def install_docs(app: FastAPI) -> None:
     async def redoc() -> HTMLResponse:
         return _local_only(get_redoc_html(
             openapi_url="/openapi.json", title=f"{title} — API",
-            redoc_js_url=f"{ASSETS_URL}/redoc.standalone.js",
+            redoc_js_url=REDOC_JS_URL,
             redoc_favicon_url=f"{ASSETS_URL}/favicon.png", with_google_fonts=False,
         ))
+
+    @app.get(REDOC_JS_URL, include_in_schema=False)
+    async def redoc_script() -> Response:
+        return Response(_offline_redoc(), media_type="text/javascript",
+                        headers={"Cache-Control": "max-age=3600"})
+
+
+@functools.cache
+def _offline_redoc() -> str:
+    """ReDoc's bundle with its one outside address (the sidebar logo) made local."""
+    script = (ASSETS_DIR / "redoc.standalone.js").read_text(encoding="utf-8")
+    return script.replace(REDOC_LOGO, f"{ASSETS_URL}/favicon.png")
 
 
 def _local_only(page: HTMLResponse) -> HTMLResponse:

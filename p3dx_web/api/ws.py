@@ -3,7 +3,9 @@
 An odometry client that stops reading loses the oldest messages (its queue is bounded) and,
 once one send has been stuck for `SLOW_CLIENT_TIMEOUT` s, is dropped; nobody else waits for it.
 Teleop clients get state messages (mode, e-stop, driver, connected, stalled) and an
-`{"type": "event", "kind": "fault_pin" | "uart_error", ...}` for each unsolicited frame.
+`{"type": "event", "kind": "fault_pin" | "uart_error", ...}` for each unsolicited frame, and
+`{"type": "history", ...}`: the recent link, stall, mode, e-stop and board events on connect,
+then each new one.
 Who may connect is decided before either handler runs, by `access.AccessMiddleware`.
 Both are listeners of the controller's event bus (`events.py`): `OdometryFanout` and
 `TeleopHub`, registered once in the app's lifespan.
@@ -165,26 +167,67 @@ async def _cancel(*tasks: asyncio.Task[Any] | None) -> None:
                 await task
 
 
+HISTORY_SIZE = 50
+"""Entries of recent history a teleop client gets when it connects (the page shows 30)."""
+
+
 class TeleopHub:
-    """Teleop clients, the driver seat, and the state message each of them is sent.
+    """Teleop clients, the driver seat, the state message each of them is sent, and the
+    recent history of what happened (link, stall, mode, e-stop, board events).
 
     A bus listener: every `StateChanged` sends each client a fresh state message, every
-    `LinkNotice` an event message.
+    `LinkNotice` an event message; each history entry goes to every client as it happens
+    (`{"type": "history", "events": [entry]}`), and a client that connects gets the whole
+    recent history first, oldest first. Entries carry `seq` (rising) and the messages `boot`
+    (this server's run), so a page that reconnects shows each entry once.
     """
 
-    accepts: tuple[type[events.Event], ...] = (events.StateChanged, events.LinkNotice)
+    accepts: tuple[type[events.Event], ...] = (
+        events.StateChanged, events.LinkNotice, events.ModeChanged, events.EstopChanged,
+        events.LinkStatus)
 
     def __init__(self, controller: RobotController) -> None:
         self.controller = controller
         self.seat = DriverSeat()
         self.outboxes: dict[str, asyncio.Queue[dict[str, Any]]] = {}
+        self.history: deque[dict[str, Any]] = deque(maxlen=HISTORY_SIZE)
+        self.boot = uuid.uuid4().hex[:8]
+        self._seq = 0
+        self._stalled = False
 
     def on_event(self, event: events.Event) -> None:
-        """State change → state message; unsolicited frame → event message."""
+        """State change → state message; unsolicited frame → event message; each of them,
+        a mode change, an e-stop and a link change → a history entry."""
         if isinstance(event, events.LinkNotice):
+            self.remember(event.stamp, {"kind": "board", "event": event.event})
             self.broadcast_event(event.event)
+        elif isinstance(event, events.ModeChanged):
+            self.remember(event.stamp, {"kind": "mode", "mode": event.mode,
+                                        "previous": event.previous})
+        elif isinstance(event, events.EstopChanged):
+            self.remember(event.stamp, {"kind": "estop", "latched": event.latched,
+                                        "source": event.source})
+        elif isinstance(event, events.LinkStatus):
+            self.remember(event.stamp, {"kind": "link", "connected": event.connected,
+                                        "reason": event.reason})
         else:
+            link = self.controller.link
+            stalled = bool(link.stats.stalled)
+            if not link.connected:
+                self._stalled = False  # the link entry says it; a new link starts afresh
+            elif stalled != self._stalled:
+                self._stalled = stalled
+                self.remember(event.stamp, {"kind": "stall", "stalled": stalled})
             self.broadcast()
+
+    def remember(self, stamp: float, entry: dict[str, Any]) -> None:
+        """Add one history entry and send it to every client."""
+        self._seq += 1
+        entry = {"seq": self._seq, "stamp": stamp, **entry}
+        self.history.append(entry)
+        message = {"type": "history", "boot": self.boot, "events": [entry]}
+        for outbox in self.outboxes.values():
+            outbox.put_nowait(message)
 
     def stop(self) -> None:
         """Nothing held beyond the clients' own sockets."""
@@ -217,6 +260,7 @@ class TeleopHub:
     def join(self, client: str) -> asyncio.Queue[dict[str, Any]]:
         """Register client (it drives if nobody does) and tell everyone."""
         outbox: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
+        outbox.put_nowait({"type": "history", "boot": self.boot, "events": list(self.history)})
         self.outboxes[client] = outbox
         self.seat.join(client)
         self.broadcast()

@@ -6,6 +6,8 @@ geometry must be positive (the firmware would answer 17/18/19/20 otherwise). Str
 where the firmware accepts what it cannot survive (firmware.md, "What the code really does"):
 ticks per revolution below 2^31 (item 12: stored as i32), LED red and orange voltages above
 0 and hysteresis at least 0 (item 7: its LED init refuses them at ModeChange_Run, for good).
+The LED's red threshold must be below its orange one: the firmware does not check it, but
+with red at or above orange the LED skips orange (it is a typo, not a setting).
 """
 
 from __future__ import annotations
@@ -54,9 +56,31 @@ TicksPerRevolution = Annotated[
     int, Field(gt=0, le=I32_MAX, strict=True,
                description="below 2^31: the firmware stores it as a signed 32-bit value"),
     BeforeValidator(integral_float_as_int)]
-LedVoltage = Annotated[float, Field(ge=F32_MIN_POSITIVE, le=F32_MAX, allow_inf_nan=False,
+def _led_voltage(value: float) -> float:
+    """A LED threshold: above 0 V as a float32 holds it (one plain message, not the bound)."""
+    if value < F32_MIN_POSITIVE:
+        raise PydanticCustomError(
+            "led_voltage", "must be above 0 V (the board cannot enter Run with 0 V or less)")
+    return value
+
+
+def _led_hysteresis(value: float) -> float:
+    """The LED hysteresis: 0 V or more."""
+    if value < 0.0:
+        raise PydanticCustomError("led_hysteresis", "must be 0 V or more")
+    return value
+
+
+LedVoltage = Annotated[float, Field(allow_inf_nan=False,
+                                    json_schema_extra={"exclusiveMinimum": 0.0,
+                                                       "maximum": F32_MAX},
                                     description="V, above 0 (as a float32): the firmware stores"
-                                                " 0 or less but then cannot enter Run until reset")]
+                                                " 0 or less but then cannot enter Run until reset"),
+                       AfterValidator(_fits_float32), AfterValidator(_led_voltage)]
+LedHysteresis = Annotated[float, Field(allow_inf_nan=False,
+                                       json_schema_extra={"minimum": 0.0, "maximum": F32_MAX},
+                                       description="V, 0 or more (as the LED init)"),
+                          AfterValidator(_fits_float32), AfterValidator(_led_hysteresis)]
 
 
 class Strict(BaseModel):
@@ -167,9 +191,19 @@ class LedConfig(Strict):
 
     voltage_red: LedVoltage
     voltage_orange: LedVoltage
-    voltage_hysteresis: Annotated[float, Field(ge=0.0, le=F32_MAX, allow_inf_nan=False,
-                                               description="V, 0 or more (as the LED init)")]
+    voltage_hysteresis: LedHysteresis
     update_period: PositiveU32
+
+    @model_validator(mode="after")
+    def _red_below_orange(self) -> LedConfig:
+        """Red is the lower threshold: red at or above orange leaves no orange band."""
+        if self.voltage_red >= self.voltage_orange:
+            raise PydanticCustomError(
+                "led_order",
+                "voltage_red ({red} V) must be below voltage_orange ({orange} V): the LED "
+                "turns orange below voltage_orange and red below voltage_red",
+                {"red": f"{self.voltage_red:g}", "orange": f"{self.voltage_orange:g}"})
+        return self
 
     def to_message(self) -> ConfigLed:
         """The Config_LED request."""

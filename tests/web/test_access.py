@@ -81,7 +81,8 @@ def test_teleop_websocket_needs_the_token(token_url: str) -> None:
     with pytest.raises(InvalidStatus, match="403"):
         connect(ws_url(token_url, "/ws/teleop"), open_timeout=5)
     with connect(ws_url(token_url, f"/ws/teleop?token={TOKEN}"), open_timeout=5) as socket:
-        assert '"type": "state"' in str(socket.recv(timeout=5)).replace('":"', '": "')
+        first, second = (str(socket.recv(timeout=5)).replace('":"', '": "') for _ in "12")
+        assert '"type": "history"' in first and '"type": "state"' in second
 
 
 def test_private_server_refuses_anonymous_reads_but_not_health(private_url: str) -> None:

@@ -121,7 +121,9 @@ def test_config_in_run_is_409_with_the_firmware_result(client: TestClient) -> No
     to_run(client)
     response = client.put("/api/config/robot", json=ROBOT)
     assert response.status_code == 409
-    assert response.json() == {"result": "Error_Command_NotAvailable", "code": 22}
+    body = response.json()
+    assert (body["result"], body["code"]) == ("Error_Command_NotAvailable", 22)
+    assert "Config mode only" in body["detail"]  # and why (tests/web/test_wording.py)
     assert client.get("/api/config/robot").json()["wheel_circumference_left"] != 0.6
 
 

@@ -298,7 +298,7 @@ def test_delete_cancels_and_zero_goes_out_at_once(rig: tuple[TestClient, Recorde
     answer = client.delete("/api/motion")
     assert answer.status_code == 200
     assert (answer.json()["state"], answer.json()["reason"]) == ("cancelled",
-                                                                 "cancelled by the API")
+                                                                 "cancelled by a REST client")
     wait_for(lambda: _last_velocity(board) == (0.0, 0.0), timeout=1.0, what="zero sent")
     time.sleep(0.6)
     quiet_after(recorder, board)

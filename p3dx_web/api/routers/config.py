@@ -9,9 +9,40 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from p3dx_web.api.deps import Controller, ok_or_raise
+from p3dx_web.control.controller import RobotController
 from p3dx_web.core.schemas import LedConfig, PidConfig, RobotConfig
+from p3dx_web.safety.firmware_guard import mode_change_refusal
+from p3dx_web.safety.mode import RobotMode
+from protocol import Request, Response, Result
 
 router = APIRouter(prefix="/api/config", tags=["config"])
+CONFIG_ONLY = "the firmware takes configuration in Config mode only, and the board is in {mode}"
+
+
+def outside_config(controller: RobotController) -> str | None:
+    """Why a configuration the firmware answered NotAvailable to was refused: its mode, and
+    how to get to Config (the mode change's own explanation); None in Config."""
+    mode = controller.mode
+    if mode is RobotMode.CONFIG:
+        return None
+    if mode is RobotMode.EMERGENCY:
+        return (CONFIG_ONLY.format(mode="Emergency") + ": release the e-stop (it goes back "
+                "to the mode before), and configure in Config")
+    refusal = mode_change_refusal(controller.settings.firmware, "config", mode)
+    where = "Run" if mode is RobotMode.RUN else "a mode not known yet"
+    if refusal is None:
+        return (CONFIG_ONLY.format(mode=where)
+                + ': switch to Config first (POST /api/mode {"mode": "config"})')
+    return CONFIG_ONLY.format(mode=where) + "; " + refusal.removeprefix("not sent: ")
+
+
+async def configure(controller: RobotController, request: Request) -> Response:
+    """Send one Config_* request; 409 with the firmware's result (and why) unless Ok."""
+    answer = await controller.request(request)
+    detail = None
+    if answer.result == Result.Error_Command_NotAvailable:
+        detail = outside_config(controller)
+    return ok_or_raise(answer, detail)
 
 
 @router.get("/robot")
@@ -23,7 +54,7 @@ async def get_robot(controller: Controller) -> RobotConfig:
 @router.put("/robot", responses={409: {"description": "refused by the firmware"}})
 async def put_robot(body: RobotConfig, controller: Controller) -> RobotConfig:
     """Send Config_Robot; 409 with the firmware's result unless it is Ok."""
-    ok_or_raise(await controller.request(body.to_message()))
+    await configure(controller, body.to_message())
     return RobotConfig.of(controller.config.robot)
 
 
@@ -36,7 +67,7 @@ async def get_pid(controller: Controller) -> PidConfig:
 @router.put("/pid", responses={409: {"description": "refused by the firmware"}})
 async def put_pid(body: PidConfig, controller: Controller) -> PidConfig:
     """Send Config_PID; 409 with the firmware's result unless it is Ok."""
-    ok_or_raise(await controller.request(body.to_message()))
+    await configure(controller, body.to_message())
     return PidConfig.of(controller.config.pid)
 
 
@@ -49,5 +80,5 @@ async def get_led(controller: Controller) -> LedConfig:
 @router.put("/led", responses={409: {"description": "refused by the firmware"}})
 async def put_led(body: LedConfig, controller: Controller) -> LedConfig:
     """Send Config_LED; 409 with the firmware's result unless it is Ok."""
-    ok_or_raise(await controller.request(body.to_message()))
+    await configure(controller, body.to_message())
     return LedConfig.of(controller.config.led)

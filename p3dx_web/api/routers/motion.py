@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Request
+from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.exceptions import RequestValidationError
 
 from p3dx_web.api.deps import AppSettings
@@ -88,10 +88,18 @@ async def motion_status(runner: Runner) -> MotionStatus:
     return MotionStatus(**status)
 
 
+CancelledBy = Annotated[str | None, Query(max_length=16, pattern=r"^(page|rest)$", description=(
+    "who cancels, for the reason shown: `page` (a dashboard's Cancel button) or `rest` "
+    "(the default)"))]
+
+
 @router.delete("/motion", responses={404: {"description": "no motion has been started"}})
-async def cancel_motion(runner: Runner) -> MotionStatus:
-    """Cancel the running motion (zero goes out at once); the last one is shown either way."""
-    runner.cancel()
+async def cancel_motion(runner: Runner, by: CancelledBy = None) -> MotionStatus:
+    """Cancel the running motion (zero goes out at once); the last one is shown either way.
+
+    Its reason says who: "cancelled from a dashboard" (`?by=page`) or "cancelled by a REST
+    client"."""
+    runner.cancel("cancelled from a dashboard" if by == "page" else "cancelled by a REST client")
     status = runner.status()
     if status is None:
         raise HTTPException(404, "no motion has been started")

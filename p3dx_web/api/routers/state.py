@@ -25,7 +25,8 @@ async def health(controller: Controller) -> dict[str, Any]:
 
 @router.get("/info")
 async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
-    """What the page needs to start: version, viser URL, limits, whether a token is required."""
+    """What the page needs to start: version, viser URL, limits, whether a token is required,
+    and `replay`: the recording's file name when this server replays one (read-only)."""
     return {
         "version": __version__,
         "viser_url": getattr(request.app.state, "viser_url", None),
@@ -34,6 +35,7 @@ async def info(request: Request, settings: AppSettings) -> dict[str, Any]:
         "limits": {"max_linear": settings.max_linear, "max_angular": settings.max_angular},
         "token_required": settings.token is not None,
         "firmware": settings.firmware,
+        "replay": settings.replay.name if settings.replay is not None else None,
     }
 
 
