@@ -75,15 +75,25 @@ export function describeResult(result) {
   return `HTTP ${result.status}`;
 }
 
-/** A WebSocket that reconnects with backoff (0.25 s doubling to 4 s) and reports open/close. */
+/** A WebSocket that reconnects with backoff (0.25 s doubling to 4 s) and reports open/close.
+ * With `start: false` it connects only when start() is called (after the page knows the
+ * server wants it: a replaying server refuses /ws/teleop by design). */
 export class ReconnectingSocket {
-  constructor(path, { onMessage, onOpen, onClose } = {}) {
+  constructor(path, { onMessage, onOpen, onClose, start = true } = {}) {
     this.path = path;
     this.onMessage = onMessage ?? (() => {});
     this.onOpen = onOpen ?? (() => {});
     this.onClose = onClose ?? (() => {});
     this.delayMs = 250;
     this.socket = null;
+    this.started = false;
+    if (start) this.start();
+  }
+
+  /** Connect (once; later calls do nothing). */
+  start() {
+    if (this.started) return;
+    this.started = true;
     this.connect();
   }
 

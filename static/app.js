@@ -2,13 +2,14 @@
 
 import { ReconnectingSocket, accessToken, callApi, describeResult } from "./api.js";
 import { setupConfigForms, updateConfigForms } from "./config.js";
-import { EventLog, boardEventText, stateChanges } from "./eventlog.js";
+import { EventLog, HistoryCursor, historyEntry, stateChanges } from "./eventlog.js";
 import { SceneFocusGuard } from "./focus.js";
 import { setupPowerCycle } from "./firmware.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
 import { KeyboardInput } from "./keyboard.js";
 import { MotionPanel } from "./motion.js";
+import { enterReplay, replayText } from "./replay.js";
 import { TeleopSender } from "./teleop.js";
 import { TelemetryView } from "./telemetry.js";
 import { driveBlocker, driveHint, emergencySourceText, sceneUrl } from "./wording.js";
@@ -33,20 +34,26 @@ const state = {
   framesPerSecond: null,
   sceneHasKeys: false,
   lastSentWasZero: true,
+  replay: null,
+  replayStatus: null,
 };
 
 const events = new EventLog($("event-list"));
+const history = new HistoryCursor();
 let lastTeleopState = null;
-let estopEntry = null;
+let announceConnected = false;
 
+// Started once /api/info says this server drives (a replaying one refuses it by design).
 const teleopSocket = new ReconnectingSocket("/ws/teleop", {
+  start: false,
   onOpen: () => {
     state.teleopOpen = true;
-    events.add("link", "Connected to the server");
+    announceConnected = true; // after the history the server sends first: it is newer
     render();
   },
   onClose: () => {
     if (state.teleopOpen) events.add("link", "Lost the server — reconnecting");
+    announceConnected = false;
     state.teleopOpen = false;
     lastTeleopState = null;
     sender.stop({ sendZero: false });
@@ -135,8 +142,13 @@ function onTeleopMessage(message) {
     const text = message.message ?? "refused";
     events.add("refusal", `Refused: ${text}`);
     showMessage(text);
-  } else if (message.type === "event") {
-    events.add("board", boardEventText(message));
+  } else if (message.type === "history") {
+    for (const entry of history.fresh(message)) {
+      const [kind, text] = historyEntry(entry, sourceSuffix);
+      events.add(kind, text, entry.stamp);
+    }
+    if (announceConnected) events.add("link", "Connected to the server");
+    announceConnected = false;
   }
 }
 
@@ -146,12 +158,10 @@ function logStateChanges(message) {
     connected: state.robotConnected, stalled: state.stalled, mode: state.mode,
     emergency: state.emergency, driver: state.driver, you: state.you,
   };
-  for (const [kind, text] of stateChanges(lastTeleopState, next, emergencySourceSuffix)) {
-    const entry = events.add(kind, text);
-    if (kind === "estop" && state.emergency) {
-      estopEntry = entry;
-      if (!("emergency_source" in message)) pollState(); // the source comes with the state
-    }
+  for (const [kind, text] of stateChanges(lastTeleopState, next)) events.add(kind, text);
+  // Back in Config (a power cycle): the last motion is history.
+  if (lastTeleopState && lastTeleopState.mode !== next.mode && next.mode === "config") {
+    motionPanel.forgetEnded();
   }
   lastTeleopState = next;
 }
@@ -172,6 +182,7 @@ function clientField() {
 }
 
 async function engageEmergency() {
+  if (state.replay) return; // nothing to stop: a replay drives nothing
   sender.stop();
   state.emergency = true;
   render();
@@ -198,7 +209,19 @@ async function requestMode(mode) {
   stopDriving();
   if (state.mode === mode) return;
   const result = await callApi("POST", "/api/mode", { mode });
-  if (!result.ok) refused(`Mode ${mode}: ${describeResult(result)}`);
+  if (result.ok) {
+    pollState();
+    return;
+  }
+  if (mode === "config" && result.body?.sent === false && state.mode === "run") {
+    // The server's reason is worded for API clients; on the page, point to the button.
+    const reset = state.info?.demo ? "press Power-cycle (next to Run) to reset the board"
+      : "reset the robot (its reset button)";
+    refused(`Config: this firmware cannot leave Run without a reset — ${reset}, then ` +
+            "configure before pressing Run.");
+  } else {
+    refused(`Mode ${mode}: ${describeResult(result)}`);
+  }
   pollState();
 }
 
@@ -209,7 +232,12 @@ function refused(text) {
 }
 
 function emergencySourceSuffix() {
-  const text = emergencySourceText(state.emergencySource, state.myIds);
+  return sourceSuffix(state.emergencySource);
+}
+
+/** " by <who latched the e-stop>", or "" when not known. */
+function sourceSuffix(source) {
+  const text = emergencySourceText(source, state.myIds);
   return text ? ` by ${text}` : "";
 }
 
@@ -236,19 +264,11 @@ async function pollState() {
   if (!result.ok || !result.body) return;
   const body = result.body;
   state.mode = body.mode ?? state.mode;
-  if (state.link === null && Array.isArray(body.link?.events)) {
-    // The board's recent events from before this page opened (newer ones come over the WS).
-    for (const event of body.link.events) events.add("board", boardEventText(event), event.stamp);
-  }
   state.link = body.link ?? null;
   showDrift(body.drift);
   if (body.emergency && typeof body.emergency === "object") {
     state.emergency = Boolean(body.emergency.active);
     state.emergencySource = body.emergency.source ?? null;
-    if (estopEntry && state.emergency) {
-      events.update(estopEntry, `E-stop latched${emergencySourceSuffix()}`);
-    }
-    if (!state.emergency) estopEntry = null;
   }
   if (state.link) {
     state.robotConnected = Boolean(state.link.connected);
@@ -293,6 +313,10 @@ function animate() {
 
 /** Show the state: banners, mode switch, driver, e-stop, link health, hints. */
 function render() {
+  if (state.replay) {
+    renderReplay();
+    return;
+  }
   document.body.classList.toggle("in-emergency", state.emergency);
   document.body.classList.toggle("driving", sender.sending);
   const socketsUp = state.teleopOpen && state.odometryOpen;
@@ -338,6 +362,27 @@ function render() {
   $("mode-hint").hidden = $("mode-hint").textContent === "";
   $("speed-value").textContent = `${Number(speedSlider.value).toFixed(2)} m/s`;
 
+  renderLink();
+}
+
+/** A replaying server: what is replayed and where, no controls that cannot work. */
+function renderReplay() {
+  const banner = $("connection-banner");
+  banner.hidden = state.odometryOpen;
+  banner.textContent = "Disconnected — reconnecting…";
+  $("emergency-banner").hidden = true;
+  $("mode-value").textContent = "replay";
+  $("mode-value").dataset.mode = "replay";
+  const driver = $("driver-status");
+  driver.querySelector(".driver-text").textContent = replayText(state.replay, state.replayStatus);
+  driver.dataset.role = "replay";
+  driver.dataset.seat = "none";
+  $("mode-hint").hidden = true;
+  renderLink();
+}
+
+/** The link card's figures. */
+function renderLink() {
   const link = state.link;
   if (link) {
     $("link-fps").textContent = state.framesPerSecond === null ? "–" : state.framesPerSecond.toFixed(0);
@@ -356,11 +401,23 @@ async function loadInfo() {
     return;
   }
   state.info = result.body;
+  if (state.info.replay) {
+    state.replay = state.info.replay;
+    enterReplay((status) => {
+      state.replayStatus = status;
+      render();
+    });
+  } else {
+    teleopSocket.start();
+  }
   const limits = state.info.limits ?? {};
   if (Number.isFinite(limits.max_linear) && limits.max_linear > 0) {
+    // min = step, so the range's steps end exactly on the limit (0.75, not 0.74)
+    const step = limits.max_linear / 40;
+    speedSlider.min = String(step);
+    speedSlider.step = String(step);
     speedSlider.max = String(limits.max_linear);
-    speedSlider.step = String(Math.max(0.01, limits.max_linear / 40));
-    speedSlider.value = String(limits.max_linear / 2);
+    speedSlider.value = String(step * 20);
   }
   if (state.info.viser_url) $("viser-frame").src = sceneUrl(state.info.viser_url);
   setupPowerCycle(state.info, showMessage);

@@ -14,6 +14,8 @@ const STEP_TEXT = {
   done: "done",
   abandoned: "abandoned: nothing was applied",
 };
+const KIND_TEXT = { wheel_check: "Wheel check", squares: "UMBmark squares" };
+const DIRECTION_TEXT = { cw: "clockwise", ccw: "counter-clockwise", straight: "straight" };
 const fmt = (v, digits = 4) => (v === null || v === undefined ? "–" : Number(v).toFixed(digits));
 
 let last = null;
@@ -56,10 +58,12 @@ function drawClusters(state) {
 function show(state) {
   last = state;
   const busy = ["driving", "awaiting_measurement", "ready", "run_failed"].includes(state.state);
-  $("cal-step").textContent = `${state.kind ?? "calibration"}: ${STEP_TEXT[state.state] ?? state.state}` +
+  const kind = KIND_TEXT[state.kind] ?? "Calibration";
+  $("cal-step").textContent = `${kind}: ${STEP_TEXT[state.state] ?? state.state.replaceAll("_", " ")}` +
     (state.reason ? ` (${state.reason})` : "");
   const run = state.runs.find((r) => r.index === state.current);
-  $("cal-run").textContent = run ? `run ${run.index + 1} of ${state.runs.length} (${run.direction})` : "";
+  $("cal-run").textContent = run ? `Run ${run.index + 1} of ${state.runs.length} ` +
+    `(${DIRECTION_TEXT[run.direction] ?? run.direction})` : "";
   $("cal-measure-form").hidden = state.state !== "awaiting_measurement";
   if (run && run.odometry) {
     $("cal-odometry").textContent = `odometry says x ${fmt(run.odometry.x, 3)}, y ${fmt(run.odometry.y, 3)} m`;

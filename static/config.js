@@ -6,7 +6,8 @@ import { callApi, describeResult } from "./api.js";
 const F32_MAX = 3.4028234663852886e38;
 const U32_MAX = 4294967295;
 
-/** Field kinds: "positive" f32 > 0, "real" any finite f32, "count" integer u32 > 0. */
+/** Field kinds: "positive" f32 > 0, "real" any finite f32, "count" integer u32 > 0,
+ * "volts" f32 above 0 V, "volts0" f32 of 0 V or more. */
 const PID_TRIPLE = [
   ["proportional", "P", "real"],
   ["integral", "I", "real"],
@@ -31,10 +32,14 @@ export const CONFIG_FORMS = {
   },
   led: {
     title: "Battery LED",
+    check: (body) => (body.voltage_red >= body.voltage_orange
+      ? `Red below (${body.voltage_red} V) must be lower than Orange below ` +
+        `(${body.voltage_orange} V): the LED turns orange first, then red`
+      : null),
     fields: [
-      ["voltage_red", "Red below (V)", "real"],
-      ["voltage_orange", "Orange below (V)", "real"],
-      ["voltage_hysteresis", "Hysteresis (V)", "real"],
+      ["voltage_red", "Red below (V)", "volts"],
+      ["voltage_orange", "Orange below (V)", "volts"],
+      ["voltage_hysteresis", "Hysteresis (V)", "volts0"],
       ["update_period", "Update period (ms)", "count"],
     ],
   },
@@ -54,7 +59,37 @@ export function parseField(text, kind) {
   }
   if (Math.abs(value) > F32_MAX) return [null, "too large for a 32-bit float"];
   if (kind === "positive" && !(value > 0)) return [null, "must be > 0"];
+  if (kind === "volts" && !(Math.fround(value) > 0)) return [null, "must be above 0 V"];
+  if (kind === "volts0" && value < 0) return [null, "must be 0 V or more"];
   return [value, null];
+}
+
+/** A value as the firmware's float32 holds it, in the fewest digits that give back the same
+ * float32 (0.6126105674500097 → "0.61261058"); whole numbers as they are. */
+export function float32Text(value) {
+  if (!Number.isFinite(value) || Number.isInteger(value)) return String(value);
+  const held = Math.fround(value);
+  for (let digits = 1; digits <= 9; digits += 1) {
+    const text = String(Number(held.toPrecision(digits)));
+    if (Math.fround(Number(text)) === held) return text;
+  }
+  return String(held);
+}
+
+/** The form's label for an API field path ("voltage_red", "left.proportional"). */
+function labelOf(spec, path) {
+  return fieldPaths(spec).find(([candidate]) => candidate === path)?.[1] ?? path;
+}
+
+/** A 422's errors in the form's words: its labels, not the API's field names. */
+function validationText(spec, detail) {
+  const names = fieldPaths(spec).map(([path, label]) => [path.split(".").at(-1), label]);
+  return detail.map((error) => {
+    const path = (error.loc ?? []).slice(1).join(".");
+    let text = String(error.msg ?? "invalid");
+    if (!spec.groups) for (const [name, label] of names) text = text.replaceAll(name, label);
+    return path ? `${labelOf(spec, path)}: ${text}` : text;
+  }).join("; ");
 }
 
 /** The input elements of a form, as [path, label, kind] with path like "left.proportional". */
@@ -105,7 +140,7 @@ function fill(form, spec, values) {
   if (!values || typeof values !== "object") return;
   for (const [path] of fieldPaths(spec)) {
     const value = path.split(".").reduce((obj, key) => (obj == null ? obj : obj[key]), values);
-    if (value !== undefined && value !== null) form.elements[path].value = String(value);
+    if (value !== undefined && value !== null) form.elements[path].value = float32Text(value);
   }
 }
 
@@ -126,7 +161,9 @@ function readForm(form, spec) {
     for (const key of keys.slice(0, -1)) target = target[key] ??= {};
     target[keys.at(-1)] = value;
   }
-  return errors.length ? { errors } : { body };
+  if (errors.length) return { errors };
+  const wrong = spec.check?.(body);
+  return wrong ? { errors: [wrong] } : { body };
 }
 
 /** Show a result next to the form: kind is "ok", "error" or "pending". */
@@ -136,8 +173,12 @@ function showResult(form, kind, text) {
   out.textContent = text;
 }
 
-/** Text for a firmware refusal, with a hint on how to get past it. */
-function refusalText(result, mode) {
+/** Text for a refusal: a 422 in the form's words, a firmware refusal with a hint on how to
+ * get past it. */
+function refusalText(result, mode, spec) {
+  if (result.status === 422 && Array.isArray(result.body?.detail)) {
+    return `Refused — ${validationText(spec, result.body.detail)}`;
+  }
   const name = describeResult(result);
   if (name === "Error_Command_NotAvailable") {
     return mode() === "config" ? name : `${name} — switch to Config first`;
@@ -164,7 +205,7 @@ export function setupConfigForms(root, { mode }) {
       showResult(form, "pending", "Sending…");
       const result = await callApi("PUT", `/api/config/${name}`, parsed.body);
       if (!result.ok) {
-        showResult(form, "error", refusalText(result, mode));
+        showResult(form, "error", refusalText(result, mode, spec));
         return;
       }
       // Success answers with the accepted values (or a {"result": "Ok"} body).

@@ -1,5 +1,6 @@
-// The page's event list: link up/down, mode changes, e-stops, refusals and board events,
-// newest first, as they reach this page.
+// The page's event list, newest first: the server's history (link, stall, mode, e-stop and
+// board events, sent by /ws/teleop on connect and as they happen) and the page's own entries
+// (server connection, driver seat, refusals).
 
 /** A bounded list of timestamped entries in a <ol>. */
 export class EventLog {
@@ -31,20 +32,11 @@ export class EventLog {
   }
 }
 
-/** Entries for what changed between two state messages from /ws/teleop. */
-export function stateChanges(before, after, describeSource) {
+/** The page's own entries for what changed between two state messages from /ws/teleop:
+ * the driver seat (the rest comes from the server's history). */
+export function stateChanges(before, after) {
   const changes = [];
   if (before === null) return changes;
-  if (before.connected !== after.connected) {
-    changes.push(["link", after.connected ? "Robot link up" : "Robot link down"]);
-  }
-  if (before.stalled !== after.stalled && after.connected) {
-    changes.push(["link", after.stalled ? "The board went silent (stalled)" : "The board answers again"]);
-  }
-  if (before.mode !== after.mode) changes.push(["mode", `Mode ${before.mode} → ${after.mode}`]);
-  if (before.emergency !== after.emergency) {
-    changes.push(["estop", after.emergency ? `E-stop latched${describeSource()}` : "E-stop released"]);
-  }
   if (before.driver !== after.driver) {
     const text = after.driver === null
       ? "Nobody drives now"
@@ -54,8 +46,49 @@ export function stateChanges(before, after, describeSource) {
   return changes;
 }
 
+/** [kind, text] for one entry of the server's history; sourceText(source) names who latched
+ * an e-stop (" by this page", or ""). */
+export function historyEntry(entry, sourceText) {
+  switch (entry.kind) {
+    case "link":
+      return ["link", entry.connected ? "Robot link up"
+        : `Robot link down${entry.reason ? ` (${entry.reason})` : ""}`];
+    case "stall":
+      return ["link", entry.stalled ? "The board went silent (stalled)" : "The board answers again"];
+    case "mode":
+      return ["mode", `Mode ${entry.previous} → ${entry.mode}`];
+    case "estop":
+      return ["estop", entry.latched ? `E-stop latched${sourceText(entry.source)}` : "E-stop released"];
+    case "board":
+      return ["board", boardEventText(entry.event ?? {})];
+    default:
+      return ["board", String(entry.kind)];
+  }
+}
+
+/** Which history entries are new to this page: the server's run (`boot`) and the last
+ * `seq` shown, so a reconnect shows each entry once. */
+export class HistoryCursor {
+  constructor() {
+    this.boot = null;
+    this.seq = 0;
+  }
+
+  /** The entries of one history message not shown yet, oldest first. */
+  fresh(message) {
+    if (message.boot !== this.boot) {
+      this.boot = message.boot;
+      this.seq = 0;
+    }
+    const entries = (message.events ?? []).filter((entry) => entry.seq > this.seq);
+    for (const entry of entries) this.seq = Math.max(this.seq, entry.seq);
+    return entries;
+  }
+}
+
 /** The entry for an unsolicited frame from the board ({"type": "event", "kind": ...}). */
 export function boardEventText(event) {
+  if (event.kind === "estop_latched") return `The server latched the e-stop: ${event.message}`;
   const names = { fault_pin: "motor driver fault pin", uart_error: "UART error on the board" };
   const name = names[event.kind] ?? event.kind ?? "event";
   const detail = event.result ? ` (${event.result})` : "";

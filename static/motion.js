@@ -4,7 +4,8 @@
 const SHOW_ENDED_MS = 8000;
 const STATE_TEXT = { running: "running", done: "done", cancelled: "cancelled", failed: "failed" };
 
-/** Shows the current motion (or the last one for a few seconds after it ended). */
+/** Shows the current motion, or the last one for a few seconds after this page saw it end
+ * (a motion that had ended before the page opened is not shown). */
 export class MotionPanel {
   /** find(testid) returns the element with that data-testid; callApi(method, path) → result. */
   constructor(find, callApi) {
@@ -18,9 +19,15 @@ export class MotionPanel {
   /** Take a `motion` summary (from odometry or teleop state; null: none has been started). */
   update(summary) {
     if (!summary) return;
+    const first = this.summary === null;
     const changed = summary.id !== this.summary?.id || summary.state !== this.summary?.state;
-    if (changed && summary.state !== "running") this.endedAt = Date.now();
+    if (changed && summary.state !== "running") this.endedAt = first ? null : Date.now();
     this.summary = summary;
+  }
+
+  /** Stop showing a motion that has ended (the board was reset: it is history). */
+  forgetEnded() {
+    if (this.summary?.state !== "running") this.endedAt = null;
   }
 
   /** Redraw (called at the page's drawing rate). */
@@ -42,7 +49,7 @@ export class MotionPanel {
 
   /** Cancel the running motion; the server sends zero at once. */
   async cancel() {
-    const result = await this.callApi("DELETE", "/api/motion");
+    const result = await this.callApi("DELETE", "/api/motion?by=page");
     if (result.ok && result.body) this.update(result.body);
     this.draw();
   }

@@ -1,14 +1,18 @@
 // A small canvas strip chart: several series over a sliding time window, drawn by hand.
+// The line breaks where samples are missing (no data for longer than gapS) and starts over
+// when time jumps back (a replay seeked backwards), so it never bridges what was not seen.
 
 /** Time series of (t seconds, value) pairs drawn on one canvas, newest at the right edge. */
 export class StripChart {
-  /** series: [{name, color, dashed}]; windowS: how many seconds are shown. */
-  constructor(canvas, { series, windowS = 10, unit = "", minSpan = 0.2 }) {
+  /** series: [{name, color, dashed}]; windowS: how many seconds are shown; gapS(): the time
+   * between two samples (s) past which the line is broken. */
+  constructor(canvas, { series, windowS = 10, unit = "", minSpan = 0.2, gapS = () => 0.5 }) {
     this.canvas = canvas;
     this.series = series.map((s) => ({ ...s, points: [] }));
     this.windowS = windowS;
     this.unit = unit;
     this.minSpan = minSpan;
+    this.gapS = gapS;
     this.latestT = null;
     this.note = "";
     this.dirty = true;
@@ -24,10 +28,15 @@ export class StripChart {
 
   /** Add one sample per series (values in the order the series were given). */
   push(t, values) {
+    if (this.latestT !== null && t < this.latestT) {
+      for (const s of this.series) s.points = []; // time went back: what was drawn is gone
+    }
     this.latestT = t;
     values.forEach((value, i) => {
       if (!Number.isFinite(value)) return;
       const points = this.series[i].points;
+      const last = points.at(-1);
+      if (last && t - last[0] > this.gapS()) points.push([t, null]); // a break, not a line
       points.push([t, value]);
       while (points.length > 0 && points[0][0] < t - this.windowS - 1) points.shift();
     });
@@ -82,10 +91,14 @@ export class StripChart {
       ctx.lineWidth = s.dashed ? 1.5 : 2;
       ctx.setLineDash(s.dashed ? [5, 3] : []);
       ctx.beginPath();
-      s.points.forEach(([t, v], i) => {
-        if (i === 0) ctx.moveTo(x(t), y(v));
-        else ctx.lineTo(x(t), y(v));
-      });
+      let pen = false;
+      for (const [t, v] of s.points) {
+        if (v === null) pen = false;
+        else if (!pen) {
+          ctx.moveTo(x(t), y(v));
+          pen = true;
+        } else ctx.lineTo(x(t), y(v));
+      }
       ctx.stroke();
     }
     ctx.setLineDash([]);
@@ -98,13 +111,27 @@ export class StripChart {
     }
   }
 
+  /** The polylines of series i as [[t, v], ...] lists: one per stretch without a gap. */
+  segments(i) {
+    const out = [];
+    let current = null;
+    for (const [t, v] of this.series[i].points) {
+      if (v === null) current = null;
+      else {
+        if (current === null) out.push((current = []));
+        current.push([t, v]);
+      }
+    }
+    return out;
+  }
+
   /** The value range shown: every visible sample, symmetric-ish, at least minSpan wide. */
   range() {
     let low = Infinity;
     let high = -Infinity;
     for (const s of this.series) {
       for (const [t, v] of s.points) {
-        if (this.latestT !== null && t < this.latestT - this.windowS) continue;
+        if (v === null || (this.latestT !== null && t < this.latestT - this.windowS)) continue;
         low = Math.min(low, v);
         high = Math.max(high, v);
       }

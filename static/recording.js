@@ -76,6 +76,8 @@ function showReplay(status) {
     : "";
   const speed = box.querySelector('[data-testid="replay-speed"]');
   if (document.activeElement !== speed) speed.value = String(status.speed);
+  // the top bar shows the file and the position too (app.js)
+  window.dispatchEvent(new CustomEvent("p3dx-replay", { detail: status }));
 }
 
 async function controlReplay(change) {

@@ -24,11 +24,13 @@ export class TelemetryView {
     this.staleAfterS = staleAfterS;
     this.latest = null;
     this.receivedAt = null;
-    this.linear = new StripChart(find("plot-linear"), { series: SERIES, unit: "m/s" });
+    // a gap in the data is where the values would have turned stale
+    this.linear = new StripChart(find("plot-linear"), { series: SERIES, unit: "m/s", gapS: staleAfterS });
     this.angular = new StripChart(find("plot-angular"), {
       series: SERIES,
       unit: "rad/s",
       minSpan: 0.5,
+      gapS: staleAfterS,
     });
   }
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from playwright.sync_api import Page
+from playwright.sync_api import Page, expect
 
 from tests.browser.browser_support import Server, wait_until
 
@@ -35,25 +35,31 @@ def test_the_wizard_drives_squares_shows_the_result_and_applies(driving: Page,
     page.get_by_test_id("cal-start-squares").click()
     wait_until(lambda: server.get("/api/calibration")["state"] in ("driving", "done"), 10,
                "the squares started")
-    assert "keep clear" in page.get_by_test_id("cal-step").text_content()
-    assert page.get_by_test_id("cal-abandon").is_visible()
+    # The page polls the wizard (0.7 s): wait for it to show what the server already says.
+    expect(page.get_by_test_id("cal-step")).to_have_text(
+        "UMBmark squares: the robot is driving — keep clear", timeout=15_000)
+    expect(page.get_by_test_id("cal-run")).to_contain_text("clockwise")
+    expect(page.get_by_test_id("cal-abandon")).to_be_visible()
+    message = page.get_by_test_id("cal-message")
     for _ in range(10):  # a run the loaded machine failed is driven again from the page
         state = wait_until(lambda: (s := server.get("/api/calibration"))["state"]
                            in ("done", "run_failed") and s, 120, "the squares driven")
         if state["state"] == "done":
             break
         back_to_run(server)
-        page.get_by_test_id("cal-next").click()
-        time.sleep(1.0)
+        page.get_by_test_id("cal-next").click()  # waits for the page to show the button
+        wait_until(lambda: server.get("/api/calibration")["state"] != "run_failed"
+                   or message.text_content(), 10, "the next run started, or the reason not")
         if server.get("/api/calibration")["state"] == "run_failed":  # refused: why
-            print("Next run:", page.get_by_test_id("cal-message").text_content())
+            print("Next run:", message.text_content())
     assert state["state"] == "done", state
     page.get_by_test_id("cal-result").wait_for(state="visible", timeout=10_000)
-    emax = page.get_by_test_id("cal-emax").text_content()
-    assert emax == f"{state['result']['e_max_syst']:.4f} m"
-    assert page.get_by_test_id("cal-clusters").locator("circle").count() == 4  # 2 runs + 2 c.g.
-    assert "E_b" in page.get_by_test_id("cal-figures").text_content()
+    expect(page.get_by_test_id("cal-step")).to_have_text("UMBmark squares: done")
+    expect(page.get_by_test_id("cal-emax")).to_have_text(f"{state['result']['e_max_syst']:.4f} m")
+    # 2 runs + 2 centres
+    expect(page.get_by_test_id("cal-clusters").locator("circle")).to_have_count(4)
+    expect(page.get_by_test_id("cal-figures")).to_contain_text("E_b")
     page.get_by_test_id("cal-apply").click()
     wait_until(lambda: "after its next reset" in page.get_by_test_id("cal-applied").text_content(),
                10, "the page says the board gets it after a reset")
-    assert page.get_by_test_id("cal-apply").is_disabled()
+    expect(page.get_by_test_id("cal-apply")).to_be_disabled()

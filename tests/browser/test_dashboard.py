@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import struct
 from pathlib import Path
 from urllib.parse import urlsplit
 
 import pytest
-from playwright.sync_api import Browser, Page, Route
+from playwright.sync_api import Browser, Page, Route, expect
 
 from tests.browser.browser_support import REPO, Server, wait_until
 
@@ -47,7 +48,7 @@ def test_config_forms_work_in_config_and_pressing_run_shows_no_error(
     Run brings no error toast (the page's own zero), and disables the forms with the reason."""
     assert server.state()["mode"] == "config"
     note = dashboard.get_by_test_id("config-note")
-    assert note.is_hidden()
+    expect(note).to_be_hidden()
     before = server.get("/api/config/pid")
     dashboard.get_by_test_id("config-pid").locator("summary").click()
     proportional = dashboard.get_by_test_id("pid-left-proportional")
@@ -70,12 +71,12 @@ def test_config_forms_work_in_config_and_pressing_run_shows_no_error(
     dashboard.wait_for_timeout(800)  # the refusal of a zero would come back within this
     assert dashboard.get_by_test_id("message").is_hidden(), dashboard.get_by_test_id(
         "message").inner_text()
-    assert dashboard.get_by_test_id("pid-submit").is_disabled()
-    assert "before the first Run" in note.inner_text()
-    assert "Mode config → run" in dashboard.get_by_test_id("event-list").inner_text()
-    assert dashboard.get_by_test_id("driver-status").inner_text() == "You are driving"
+    expect(dashboard.get_by_test_id("pid-submit")).to_be_disabled()
+    expect(note).to_contain_text("before the first Run")
+    expect(dashboard.get_by_test_id("event-list")).to_contain_text("Mode config → run")
+    expect(dashboard.get_by_test_id("driver-status")).to_have_text("You are driving")
     # Demo mode: the page says what the red ghost in the scene is.
-    assert "demo only" in dashboard.get_by_test_id("scene-legend").inner_text()
+    expect(dashboard.get_by_test_id("scene-legend")).to_contain_text("demo only")
     dashboard.get_by_test_id("config-pid").locator("summary").click()
     dashboard.evaluate("document.querySelector('.panel').scrollTop = 0")
 
@@ -115,14 +116,13 @@ def test_during_an_estop_values_are_stale_and_the_command_is_zero(
     # The board answers no status in Emergency: the page greys the values and shows the age.
     age = driving.get_by_test_id("odometry-age")
     wait_until(lambda: "stale" in (age.text_content() or ""), what="the odometry marked stale")
-    assert "stale" in (driving.get_by_test_id("odometry-card").get_attribute("class") or "")
-    assert "(e-stop)" in driving.get_by_test_id("command-readout").inner_text()
-    assert driving.get_by_test_id("command-readout").inner_text().startswith("0.00 m/s")
+    expect(driving.get_by_test_id("odometry-card")).to_have_class(re.compile(r"\bstale\b"))
+    expect(driving.get_by_test_id("command-readout")).to_have_text("0.00 m/s · 0.00 rad/s (e-stop)")
     banner = driving.get_by_test_id("emergency-banner")
     wait_until(lambda: "by a REST client" in banner.inner_text(), what="the source named")
     wait_until(lambda: server.state()["odometry_age"] > 1.0, what="the state's odometry age")
-    events = driving.get_by_test_id("event-list").inner_text()
-    assert "E-stop latched" in events
+    expect(driving.get_by_test_id("event-list")).to_contain_text(
+        "E-stop latched by a REST client")
     server.post("/api/emergency", {"active": False})
     wait_until(lambda: age.text_content() == "", what="fresh values after the release")
 
@@ -146,11 +146,15 @@ def test_the_page_names_estop_sources_and_why_it_cannot_drive(dashboard: Page) -
             nolink: w.driveBlocker({ ...base, robotConnected: false }),
             can: w.driveBlocker(base),
             fault: log.boardEventText({ kind: "fault_pin", result: "Error_FaultPinTriggered" }),
-            changes: log.stateChanges(
-                { connected: true, stalled: false, mode: "run", emergency: false, driver: "a" },
-                { connected: false, stalled: false, mode: "unknown", emergency: true,
-                  driver: "a", you: "a" },
-                () => " by the board"),
+            changes: [
+                { kind: "link", connected: false, reason: null },
+                { kind: "stall", stalled: true },
+                { kind: "mode", previous: "run", mode: "unknown" },
+                { kind: "estop", latched: true, source: "firmware" },
+                { kind: "board", event: { kind: "uart_error", result: "Error_Uart" } },
+            ].map((entry) => log.historyEntry(
+                entry, (source) => (source === "firmware" ? " by the board" : ""))),
+            seat: log.stateChanges({ driver: "a", you: "a" }, { driver: "b", you: "a" }),
         };
     }""")
     assert said == {
@@ -159,8 +163,10 @@ def test_the_page_names_estop_sources_and_why_it_cannot_drive(dashboard: Page) -
         "config": "Config mode (press Run)", "latched": "e-stop latched",
         "nolink": "no link to the robot", "can": "",
         "fault": "Board: motor driver fault pin (Error_FaultPinTriggered)",
-        "changes": [["link", "Robot link down"], ["mode", "Mode run → unknown"],
-                    ["estop", "E-stop latched by the board"]],
+        "changes": [["link", "Robot link down"], ["link", "The board went silent (stalled)"],
+                    ["mode", "Mode run → unknown"], ["estop", "E-stop latched by the board"],
+                    ["board", "Board: UART error on the board (Error_Uart)"]],
+        "seat": [["driver", "Another client drives now"]],
     }
 
 
@@ -293,7 +299,7 @@ def test_keys_typed_into_a_form_field_do_not_drive(driving: Page, server: Server
     driving.keyboard.down("KeyW")
     driving.wait_for_timeout(300)
     driving.keyboard.up("KeyW")
-    assert "w" in field.input_value()
+    expect(field).to_have_value(re.compile("w"))
     assert driving.evaluate("window.__teleopSocket().velocitySends") == sends_before
     assert server.is_stopped()
     field.press("Backspace")
@@ -343,6 +349,9 @@ def test_api_docs_render_offline(browser: Browser, server: Server, path: str,
     outside: list[str] = []
     try:
         page = context.new_page()
+        # a request the page's policy blocks never reaches route(): count those as well
+        page.on("console", lambda message: "Content Security Policy" in message.text
+                and outside.append(message.text))
 
         def keep_local(route: Route) -> None:
             if urlsplit(route.request.url).netloc == urlsplit(server.base_url).netloc:
@@ -354,7 +363,8 @@ def test_api_docs_render_offline(browser: Browser, server: Server, path: str,
         page.route("**/*", keep_local)
         page.goto(server.base_url + path)
         page.locator(rendered).first.wait_for(timeout=30_000)
-        assert "/ws/teleop" in page.content()  # the WebSocket docs are there too
+        expect(page.locator("body")).to_contain_text("/ws/teleop")  # the WebSocket docs too
+        page.wait_for_load_state("networkidle")  # ReDoc's sidebar logo loads after it renders
     finally:
         context.close()
     assert outside == []

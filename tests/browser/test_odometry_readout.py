@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 
 import pytest
-from playwright.sync_api import Page
+from playwright.sync_api import Page, expect
 
 from tests.browser.browser_support import Server, wait_until
 
@@ -20,11 +20,10 @@ def test_readout_shows_the_board_pose_gaps_and_drift(driving: Page, server: Serv
     wait_until(server.is_stopped, what="zero after releasing A")
     board = driving.get_by_test_id("readout-firmware")
     wait_until(lambda: board.inner_text().endswith("°"), what="the board's pose on the page")
-    assert driving.get_by_test_id("readout-gaps").inner_text().isdigit()
+    expect(driving.get_by_test_id("readout-gaps")).to_have_text(re.compile(r"^\d+$"))
     drift = driving.get_by_test_id("odometry-drift")
     wait_until(drift.is_visible, what="the demo's drift line")
-    host = driving.get_by_test_id("drift-host").inner_text()
-    firmware = driving.get_by_test_id("drift-firmware").inner_text()
-    assert DRIFT.match(host) and DRIFT.match(firmware), (host, firmware)
+    expect(driving.get_by_test_id("drift-host")).to_have_text(DRIFT)
+    expect(driving.get_by_test_id("drift-firmware")).to_have_text(DRIFT)
     state = server.state()
     assert abs(state["drift"]["host"]["heading"]) < abs(state["drift"]["firmware"]["heading"])
