@@ -10,9 +10,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from playwright.sync_api import Browser, Page
+from playwright.sync_api import Browser, Page, expect
 
 from tests.browser.browser_support import REPO, Server, demo_server, free_port, wait_until
+from tests.browser.conftest import INIT_SCRIPT
 
 pytestmark = pytest.mark.browser
 RECORD_DIR = Path(tempfile.mkdtemp(prefix="p3dx-record-page-"))
@@ -27,7 +28,9 @@ def server() -> Iterator[Server]:
 
 def open_page(browser: Browser, url: str) -> tuple[Page, list[str]]:
     """A fresh page on url and the list its uncaught errors go to."""
-    page = browser.new_context(viewport={"width": 1280, "height": 900}).new_page()
+    context = browser.new_context(viewport={"width": 1280, "height": 900})
+    context.add_init_script(INIT_SCRIPT)  # window.__sockets: every WebSocket the page opens
+    page = context.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda error: errors.append(str(error)))
     page.goto(url)
@@ -40,11 +43,12 @@ def test_record_button_stops_and_starts(browser: Browser, server: Server) -> Non
     page, errors = open_page(browser, server.base_url + "/")
     button = page.get_by_test_id("record-button")
     indicator = page.get_by_test_id("record-indicator")
-    wait_until(lambda: button.inner_text() == "Stop recording", what="the running recording")
-    assert indicator.is_visible()
+    expect(button).to_have_text("Stop recording", timeout=15_000)
+    expect(indicator).to_be_visible()
     button.click()
-    wait_until(lambda: button.inner_text() == "Record", what="the recording stopped")
-    assert not indicator.is_visible() and server.get("/api/recording")["active"] is False
+    expect(button).to_have_text("Record", timeout=15_000)
+    expect(indicator).to_be_hidden()
+    assert server.get("/api/recording")["active"] is False
     wait_until(lambda: page.get_by_test_id("recordings-list").locator("a").count() == 1,
                what="the file listed")
     link = page.get_by_test_id("recordings-list").locator("a").first
@@ -73,7 +77,21 @@ def test_replay_controls(browser: Browser, server: Server) -> None:
         page, errors = open_page(browser, replay.base_url + "/")
         box, play = page.get_by_test_id("replay"), page.get_by_test_id("replay-play")
         wait_until(box.is_visible, what="the replay controls")
-        assert not page.get_by_test_id("record-button").is_visible()
+        expect(page.get_by_test_id("record-button")).to_be_hidden()
+        # The page says it is a replay, of which file and where, and offers nothing that
+        # cannot work on a read-only server; it never opens the teleop socket it refuses.
+        driver = page.get_by_test_id("driver-status")
+        expect(driver).to_contain_text(f"Replay (read-only) — {first.name} · ", timeout=15_000)
+        expect(driver).not_to_contain_text("Offline")
+        expect(page.get_by_test_id("mode-value")).to_have_text("replay")
+        expect(page.get_by_test_id("connection-banner")).to_be_hidden()
+        for hidden in ("mode-config", "mode-run", "estop", "estop-release", "drive-card",
+                       "config-robot", "config-led", "calibration", "power-cycle"):
+            expect(page.get_by_test_id(hidden)).to_be_hidden()
+        assert page.evaluate("window.__sockets.filter((s) => s.url.includes('/ws/teleop'))"
+                             ".length") == 0
+        assert page.evaluate("window.__sockets.filter((s) => s.url.includes('/ws/odometry'))"
+                             ".length") >= 1
         wait_until(lambda: "recorded estimate: x" in page.get_by_test_id("replay-recorded")
                    .inner_text(), what="the recorded estimate beside the replayed one")
         wait_until(lambda: play.inner_text() == "Play", 30, "the replay at its end")
@@ -86,7 +104,12 @@ def test_replay_controls(browser: Browser, server: Server) -> None:
         wait_until(lambda: replay.get("/api/replay")["played"] > 0, what="playing again")
         wait_until(lambda: not page.get_by_test_id("replay-time").inner_text().startswith("0:00"),
                    what="the time shown moving")
+        expect(driver).not_to_contain_text(" · 0:00 /")  # the top bar follows the position
+        page.keyboard.press("Space")  # the e-stop key does nothing here (nothing to stop)
         assert replay.http.post("/api/mode", json={"mode": "run"}).status_code == 409
+        assert page.evaluate("window.__sockets.filter((s) => s.url.includes('/ws/teleop'))"
+                             ".length") == 0
+        expect(page.get_by_test_id("message")).to_be_hidden()
         page.context.close()
         assert errors == []
     finally:
