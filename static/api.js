@@ -76,8 +76,8 @@ export function describeResult(result) {
 }
 
 /** A WebSocket that reconnects with backoff (0.25 s doubling to 4 s) and reports open/close.
- * With `start: false` it connects only when start() is called (after the page knows the
- * server wants it: a replaying server refuses /ws/teleop by design). */
+ * With `start: false` it connects only when start() is called; after stop() it never
+ * reconnects (a replaying server refuses /ws/teleop by design). */
 export class ReconnectingSocket {
   constructor(path, { onMessage, onOpen, onClose, start = true } = {}) {
     this.path = path;
@@ -87,7 +87,16 @@ export class ReconnectingSocket {
     this.delayMs = 250;
     this.socket = null;
     this.started = false;
+    this.stopped = false;
     if (start) this.start();
+  }
+
+  /** Close for good: no reconnect, ever. */
+  stop() {
+    this.stopped = true;
+    const socket = this.socket;
+    this.socket = null;
+    if (socket !== null && socket.readyState <= WebSocket.OPEN) socket.close();
   }
 
   /** Connect (once; later calls do nothing). */
@@ -103,6 +112,7 @@ export class ReconnectingSocket {
   }
 
   connect() {
+    if (this.stopped) return;
     const socket = new WebSocket(webSocketUrl(this.path));
     this.socket = socket;
     socket.onopen = () => {
@@ -119,7 +129,7 @@ export class ReconnectingSocket {
       this.onMessage(message);
     };
     socket.onclose = () => {
-      if (this.socket !== socket) return;
+      if (this.socket !== socket || this.stopped) return;
       this.onClose();
       setTimeout(() => this.connect(), this.delayMs);
       this.delayMs = Math.min(this.delayMs * 2, 4000);

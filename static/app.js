@@ -43,9 +43,8 @@ const history = new HistoryCursor();
 let lastTeleopState = null;
 let announceConnected = false;
 
-// Started once /api/info says this server drives (a replaying one refuses it by design).
+// Stopped for good once /api/info says this server replays (it refuses it by design).
 const teleopSocket = new ReconnectingSocket("/ws/teleop", {
-  start: false,
   onOpen: () => {
     state.teleopOpen = true;
     announceConnected = true; // after the history the server sends first: it is newer
@@ -402,13 +401,12 @@ async function loadInfo() {
   }
   state.info = result.body;
   if (state.info.replay) {
+    teleopSocket.stop();
     state.replay = state.info.replay;
     enterReplay((status) => {
       state.replayStatus = status;
       render();
     });
-  } else {
-    teleopSocket.start();
   }
   const limits = state.info.limits ?? {};
   if (Number.isFinite(limits.max_linear) && limits.max_linear > 0) {

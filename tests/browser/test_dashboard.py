@@ -74,7 +74,8 @@ def test_config_forms_work_in_config_and_pressing_run_shows_no_error(
     expect(dashboard.get_by_test_id("pid-submit")).to_be_disabled()
     expect(note).to_contain_text("before the first Run")
     expect(dashboard.get_by_test_id("event-list")).to_contain_text("Mode config → run")
-    expect(dashboard.get_by_test_id("driver-status")).to_have_text("You are driving")
+    expect(dashboard.get_by_test_id("driver-status").locator(".driver-text")).to_have_text(
+        "You are driving")
     # Demo mode: the page says what the red ghost in the scene is.
     expect(dashboard.get_by_test_id("scene-legend")).to_contain_text("demo only")
     dashboard.get_by_test_id("config-pid").locator("summary").click()

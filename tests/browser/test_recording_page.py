@@ -88,8 +88,10 @@ def test_replay_controls(browser: Browser, server: Server) -> None:
         for hidden in ("mode-config", "mode-run", "estop", "estop-release", "drive-card",
                        "config-robot", "config-led", "calibration", "power-cycle"):
             expect(page.get_by_test_id(hidden)).to_be_hidden()
-        assert page.evaluate("window.__sockets.filter((s) => s.url.includes('/ws/teleop'))"
-                             ".length") == 0
+        # one attempt before the page knows it is a replay, at most; never a reconnect
+        teleop_attempts = page.evaluate(
+            "window.__sockets.filter((s) => s.url.includes('/ws/teleop')).length")
+        assert teleop_attempts <= 1
         assert page.evaluate("window.__sockets.filter((s) => s.url.includes('/ws/odometry'))"
                              ".length") >= 1
         wait_until(lambda: "recorded estimate: x" in page.get_by_test_id("replay-recorded")
@@ -108,7 +110,7 @@ def test_replay_controls(browser: Browser, server: Server) -> None:
         page.keyboard.press("Space")  # the e-stop key does nothing here (nothing to stop)
         assert replay.http.post("/api/mode", json={"mode": "run"}).status_code == 409
         assert page.evaluate("window.__sockets.filter((s) => s.url.includes('/ws/teleop'))"
-                             ".length") == 0
+                             ".length") == teleop_attempts  # seconds later: none again
         expect(page.get_by_test_id("message")).to_be_hidden()
         page.context.close()
         assert errors == []
