@@ -120,3 +120,12 @@ def test_a_new_teleop_client_gets_the_history_in_order(board: EmulatorHandle) ->
         latched, released = kinds.index(("estop", True)), kinds.index(("estop", None))
         assert link_up < to_run < latched < released, kinds
         assert entries[latched]["source"] == "api"
+
+
+def test_foxglove_and_ros2_validate_with_the_same_schema() -> None:
+    """The LED rules live in the schema; the other control surfaces use that very class."""
+    from p3dx_web.core.schemas import LedConfig
+    from p3dx_web.foxglove.services import MODELS
+    from p3dx_web.ros2.bridge import SCHEMAS
+
+    assert MODELS["led"] is LedConfig and SCHEMAS["led"] is LedConfig
