@@ -18,13 +18,14 @@ TIMEOUT_MS = 15_000
 
 
 def open_page(browser: Browser, server: Server, width: int = 1280,
-              height: int = 800) -> Page:
-    """A fresh page, its seat taken (the server's state and history have arrived)."""
+              height: int = 800, seat: str = "yours") -> Page:
+    """A fresh page, once the server's state and history have arrived (seat: "yours" when it
+    drives, "other" when another page does)."""
     context = browser.new_context(viewport={"width": width, "height": height})
     context.add_init_script(INIT_SCRIPT)
     page = context.new_page()
     page.goto(server.base_url + "/")
-    page.locator('[data-testid="driver-status"][data-seat="yours"]').wait_for(timeout=20_000)
+    page.locator(f'[data-testid="driver-status"][data-seat="{seat}"]').wait_for(timeout=20_000)
     return page
 
 
@@ -149,9 +150,8 @@ def test_cancel_says_it_came_from_a_dashboard(fresh: Page, server: Server) -> No
     assert server.get("/api/motion")["reason"] == "cancelled from a dashboard"
     wait_until(server.is_stopped, what="zero after Cancel")
     # A page opened now does not show the motion that had ended before it.
-    other = open_page(fresh.context.browser, server)  # type: ignore[arg-type]
+    other = open_page(fresh.context.browser, server, seat="other")  # type: ignore[arg-type]
     try:
-        other.wait_for_function("document.querySelector('[data-testid=odometry-age]') !== null")
         expect(other.get_by_test_id("readout-x")).not_to_have_text("–", timeout=TIMEOUT_MS)
         expect(other.get_by_test_id("motion-panel")).to_be_hidden()
     finally:
@@ -173,6 +173,9 @@ def boxes_overlap(a: dict[str, float], b: dict[str, float]) -> bool:
 
 def test_at_390_px_toast_legend_and_hint_do_not_overlap(browser: Browser,
                                                          server: Server) -> None:
+    if server.state()["mode"] != "config":  # the hint below is Config's
+        assert server.post("/api/demo/power-cycle", {}).status_code == 200
+        wait_until(lambda: server.state()["mode"] == "config", what="Config")
     page = open_page(browser, server, width=390, height=844)
     try:
         legend, hint = page.get_by_test_id("scene-legend"), page.get_by_test_id("mode-hint")
