@@ -355,7 +355,7 @@ function render() {
   } else if ($("command-readout").textContent.endsWith("(e-stop)")) {
     $("command-readout").textContent = "0.00 m/s · 0.00 rad/s";
   }
-  updateConfigForms(document, state.mode, $("config-note"));
+  updateConfigForms(document, state.mode, $("config-note"), { demo: Boolean(state.info?.demo) });
 
   $("mode-hint").textContent = driveHint(state);
   $("mode-hint").hidden = $("mode-hint").textContent === "";

@@ -216,12 +216,14 @@ export function setupConfigForms(root, { mode }) {
   }
 }
 
-/** Why configuration cannot be sent in `mode` (empty in Config mode, where it works). */
-export function configBlockedReason(mode) {
+/** Why configuration cannot be sent in `mode` (empty in Config mode, where it works); demo:
+ * the page has a Power-cycle button to point to. */
+export function configBlockedReason(mode, demo = false) {
   if (mode === "config") return "";
   if (mode === "run") {
     return "Configuration works in Config mode only, before the first Run: this firmware " +
-      "cannot go back from Run to Config without a reset.";
+      "cannot go back from Run to Config without a reset" +
+      (demo ? " (Power-cycle, next to Run, resets the board)." : ".");
   }
   if (mode === "emergency") return "Configuration works in Config mode only (the robot is in Emergency).";
   return "Configuration works in Config mode only (the robot's mode is not known yet).";
@@ -229,8 +231,8 @@ export function configBlockedReason(mode) {
 
 /** Enable the config forms' Apply buttons in Config mode; elsewhere disable them and say why
  * (the fields stay editable, so values can be prepared). */
-export function updateConfigForms(root, mode, note) {
-  const reason = configBlockedReason(mode);
+export function updateConfigForms(root, mode, note, { demo = false } = {}) {
+  const reason = configBlockedReason(mode, demo);
   for (const form of root.querySelectorAll("form[data-config]")) {
     const button = form.querySelector("button[type=submit]");
     button.disabled = reason !== "";

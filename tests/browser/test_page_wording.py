@@ -134,6 +134,7 @@ def test_config_in_run_points_to_the_power_cycle_button(fresh: Page, server: Ser
     toast = fresh.get_by_test_id("message")
     expect(toast).to_contain_text("press Power-cycle (next to Run)", timeout=TIMEOUT_MS)
     assert "/api/" not in toast.inner_text() and "POST" not in toast.inner_text()
+    expect(fresh.get_by_test_id("config-note")).to_contain_text("Power-cycle, next to Run")
     expect(fresh.get_by_test_id("event-list").locator("li span").first).to_contain_text(
         "press Power-cycle")
 
