@@ -21,14 +21,24 @@ stops while it answers (firmware.md, item 16), its control timer does not. After
 link-up only interval k's rate is used. What is left is the phase noise, zero-mean,
 r·T_c/√12 ticks per answer.
 
+**Time base.** The board's `delta_millis` comes up short while a host talks: its HAL clock
+stops for each answer (firmware.md, item 16: about 2.57 ms per answer, 13 % of a 50 Hz
+poll's interval), so ticks over `delta_millis` read about 15 % high. An interval's time is
+the arrival stamps' interval instead: the counters are read a fixed time before the
+answer's last byte, so the stamps are unbiased and carry only the host's own jitter. The
+velocities, the twist covariance and the repeated-count correction use it. Where the
+stamps do not span this answer's ticks (after a lost answer) the time is `delta_millis`
+plus the running mean of what it missed over the contiguous intervals (stamps −
+`delta_millis`).
+
 **Lost answers.** A status exchange whose answer never arrived still restarted the board's
 counters, so its ticks are gone. The next answer's ticks cover only its own `delta_millis`;
 its distance comes from the board's own pose change across the gap (its translation counts
 every control tick), less what this answer's ticks cover; its rotation from the curvature
 either side times that distance (the board's heading misses every turn step under 0.005
 rad, so it cannot be used). Nearly in place, it is the turn rate either side times the
-missing time: the arrival-stamp interval less this answer's `delta_millis` (arrival jitter
-goes straight into it). Each gap is counted and inflates the covariance.
+missing time: the arrival-stamp interval less this answer's corrected `delta_millis`
+(arrival jitter goes straight into it). Each gap is counted and inflates the covariance.
 
 **Covariance**: per-wheel distance variance k·|d| (Siegwart's differential-drive model),
 propagated through the arc's Jacobians; z, roll and pitch are exact for a planar robot (0).
@@ -52,6 +62,8 @@ GAP_HEADING_FLOOR = 1e-8
 """rad²: the least a gap adds to the heading variance."""
 FIRST_ANSWER_TWIST_VARIANCE = 1.0
 """Twist variance when the board's own velocity stands in (first answer after link-up)."""
+HAL_LAG_SMOOTHING = 0.1
+"""Weight of each contiguous interval in the running mean of stamps − `delta_millis`."""
 
 
 @dataclass(frozen=True)
@@ -139,6 +151,8 @@ class DeadReckoner:
         """Corrected tick rates (left, right) of the previous interval, if contiguous."""
         self.linear = self.angular = 0.0
         self._twist_inputs: tuple[float, float, float, float, float] | None = None
+        self._hal_lag: float | None = None
+        """s: running mean of what an interval's `delta_millis` misses (the board's stalls)."""
         self.reset()
 
     # ---- configuration and reset ----
@@ -186,7 +200,7 @@ class DeadReckoner:
                 "errors": asdict(self.errors), "geometry": asdict(self._geometry),
                 "pending": asdict(self._pending) if self._pending else None,
                 "prev": _listed(self._prev), "prev_rates": _listed(self._prev_rates),
-                "twist_inputs": _listed(self._twist_inputs)}
+                "twist_inputs": _listed(self._twist_inputs), "hal_lag": self._hal_lag}
 
     def restore(self, state: dict[str, Any]) -> None:
         """Continue from a `state()` (ValueError/KeyError/TypeError if it is not one)."""
@@ -204,6 +218,8 @@ class DeadReckoner:
         self._prev = _tupled(state["prev"], 5)  # type: ignore[assignment]
         self._prev_rates = _tupled(state["prev_rates"], 2)  # type: ignore[assignment]
         self._twist_inputs = _tupled(state["twist_inputs"], 5)  # type: ignore[assignment]
+        lag = state.get("hal_lag")  # absent from a state saved before it was kept
+        self._hal_lag = None if lag is None else float(lag)
 
     # ---- the update ----
 
@@ -236,10 +252,17 @@ class DeadReckoner:
             ms = answer.delta_millis
             if since * 1000.0 - ms > 32768.0:  # u16 wrap: the stamps say how many
                 ms += 65536 * round((since * 1000.0 - ms) / 65536.0)
-            period = ms / 1000.0
-            # the stamps time the correction: the board's HAL clock stops while it answers
-            # (its delta_millis lose about 2.6 ms per exchange), the control timer does not
-            clock = since if since > 0.0 and not lost else period
+            hal = ms / 1000.0
+            if since > 0.0 and not lost:
+                # the stamps time the interval: the board's HAL clock stops while it answers
+                # (its delta_millis lose about 2.6 ms per exchange), the control timer does not
+                period = since
+                lag = since - hal
+                self._hal_lag = (lag if self._hal_lag is None
+                                 else self._hal_lag + HAL_LAG_SMOOTHING * (lag - self._hal_lag))
+            else:  # the ticks cover only delta_millis: put back what the stalls take from it
+                period = hal + max(0.0, self._hal_lag or 0.0)
+            clock = period
             if half > 0.0:
                 rate_left, rate_right = raw_left / (clock + half), raw_right / (clock + half)
                 previous = self._prev_rates if not lost else None
