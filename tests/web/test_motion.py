@@ -383,6 +383,13 @@ def test_motors_off_fails_it_for_no_progress(rig: tuple[TestClient, Recorder],
                                              board: EmulatorHandle) -> None:
     """The board's motors button cuts the motors: the motion gives up instead of pushing on."""
     client, _ = rig
+
+    def hal_ms() -> int:
+        with board.lock:
+            return board.emulator.hal_ms
+
+    # the firmware ignores a press within 200 ms (its HAL clock) of reset: wait past that
+    wait_for(lambda: hal_ms() > 250, what="the board's clock past the motors button debounce")
     with board.lock:
         board.emulator.press_motors_button()
     start(client, {"kind": "drive", "distance": 1.0})
