@@ -400,6 +400,14 @@ function renderLink() {
     $("link-timeouts").textContent = String(link.timeouts ?? "–");
     $("link-rtt").textContent = Number.isFinite(link.rtt_ms) ? link.rtt_ms.toFixed(1) : "–";
     $("link-url").textContent = link.url ?? "";
+    // the link's own word, from the first missed answer (before it counts as a stall)
+    const silent = link.connected && link.answering === false;
+    const answering = $("link-answering");
+    const text = silent ? (link.stalled ? "The board went silent (stalled)" : "The board is not answering") : "";
+    if (answering.textContent !== text) {
+      answering.textContent = text;
+      answering.hidden = text === "";
+    }
   }
 }
 

@@ -24,6 +24,7 @@ export class TelemetryView {
     this.staleAfterS = staleAfterS;
     this.latest = null;
     this.receivedAt = null;
+    this.heldAt = null;
     // a gap in the data is where the values would have turned stale
     this.linear = new StripChart(find("plot-linear"), { series: SERIES, unit: "m/s", gapS: staleAfterS });
     this.angular = new StripChart(find("plot-angular"), {
@@ -34,24 +35,39 @@ export class TelemetryView {
     });
   }
 
-  /** Take one odometry message (with its "command" key: the velocity last on the wire). */
+  /** Take one odometry message (with its "command" key: the velocity last on the wire). A
+   * held message (`stale: true`, no twist: the board answers no status, as in Config) moves
+   * the pose readout but not the plots, and says how old the last status is. */
   push(odometry) {
-    if (!odometry || !odometry.pose || !odometry.twist) return;
+    if (!odometry || !odometry.pose) return;
+    const now = performance.now();
+    if (odometry.stale || !odometry.twist) {
+      this.latest = odometry;
+      this.heldAt = now;
+      return;
+    }
     this.latest = odometry;
-    this.receivedAt = performance.now();
+    this.heldAt = null;
+    this.receivedAt = now;
     const t = Number(odometry.stamp);
     const command = odometry.command ?? {};
     this.linear.push(t, [command.linear, odometry.twist.linear]);
     this.angular.push(t, [command.angular, odometry.twist.angular]);
   }
 
-  /** Seconds since the last odometry message reached the page (null before the first). */
+  /** Seconds since the last status answer's values (null before the first): the server's
+   * own age for a held message, else since the last fresh message reached the page. */
   ageS() {
+    const held = this.latest && this.heldAt !== null && this.heldAt !== undefined;
+    if (held && Number.isFinite(this.latest.age)) {
+      return this.latest.age + (performance.now() - this.heldAt) / 1000;
+    }
     return this.receivedAt === null ? null : (performance.now() - this.receivedAt) / 1000;
   }
 
-  /** True when the values shown are older than the stale threshold. */
+  /** True when the values shown are older than the stale threshold (or the server says so). */
   isStale() {
+    if (this.latest && this.latest.stale) return true;
     const age = this.ageS();
     return age !== null && age > this.staleAfterS();
   }
@@ -61,9 +77,11 @@ export class TelemetryView {
     const odometry = this.latest;
     const age = this.ageS();
     const stale = this.isStale();
-    const note = stale ? `no data for ${formatAge(age)}` : "";
+    const note = stale ? (age === null ? "no status yet" : `no data for ${formatAge(age)}`) : "";
     if (odometry) {
-      const now = Number(odometry.stamp) + (stale ? age : 0);
+      const held = this.heldAt !== null && this.heldAt !== undefined;
+      const now = held ? Number(odometry.stamp) + (performance.now() - this.heldAt) / 1000
+        : Number(odometry.stamp) + (stale ? age : 0);
       this.linear.advanceTo(now, note);
       this.angular.advanceTo(now, note);
     }
@@ -71,14 +89,15 @@ export class TelemetryView {
     this.angular.draw();
     const card = this.find("odometry-card");
     card.classList.toggle("stale", stale);
-    this.find("odometry-age").textContent = stale ? `stale — last status ${formatAge(age)} ago` : "";
+    this.find("odometry-age").textContent = !stale ? ""
+      : age === null ? "held — no status answer yet" : `stale — last status ${formatAge(age)} ago`;
     if (!odometry) return;
     const fmt = (v, digits) => (Number.isFinite(v) ? v.toFixed(digits) : "–");
     this.find("readout-x").textContent = fmt(odometry.pose.x, 3);
     this.find("readout-y").textContent = fmt(odometry.pose.y, 3);
     this.find("readout-theta").textContent = fmt((odometry.pose.theta * 180) / Math.PI, 1);
-    this.find("readout-v").textContent = fmt(odometry.twist.linear, 2);
-    this.find("readout-omega").textContent = fmt(odometry.twist.angular, 2);
+    this.find("readout-v").textContent = fmt(odometry.twist?.linear, 2);
+    this.find("readout-omega").textContent = fmt(odometry.twist?.angular, 2);
     const board = odometry.firmware;
     if (board) {
       const deg = fmt((board.theta * 180) / Math.PI, 1);

@@ -13,6 +13,17 @@ pytestmark = pytest.mark.browser
 DRIFT = re.compile(r"^\d+\.\d{3} m, -?\d+\.\d°$")
 
 
+def test_in_config_the_page_shows_the_held_pose_marked_stale(dashboard: Page,
+                                                              server: Server) -> None:
+    """The board answers no status in Config: the server's held pose (5 Hz, no twist) is
+    shown, greyed as stale, with no velocity (first in the module: the demo starts in Config)."""
+    assert server.state()["mode"] == "config"
+    expect(dashboard.get_by_test_id("readout-x")).to_have_text(re.compile(r"^-?\d+\.\d{3}$"))
+    expect(dashboard.get_by_test_id("readout-v")).to_have_text("–")
+    expect(dashboard.get_by_test_id("odometry-age")).to_have_text(re.compile(r"held|stale"))
+    expect(dashboard.get_by_test_id("odometry-card")).to_have_class(re.compile(r"\bstale\b"))
+
+
 def test_readout_shows_the_board_pose_gaps_and_drift(driving: Page, server: Server) -> None:
     driving.keyboard.down("KeyA")  # turn in place: the board's heading misses it
     wait_until(lambda: abs(server.pose()[2]) > 0.3, what="the server's heading turning")
