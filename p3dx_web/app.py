@@ -47,17 +47,17 @@ from p3dx_web.core.addresses import PortInUse
 from p3dx_web.core.settings import Settings
 from p3dx_web.link.robot_link import RobotLink
 from p3dx_web.motion.runner import MotionRunner
-from p3dx_web.odometry.host import HostOdometry, TruthFrame, repeats_counts
+from p3dx_web.odometry.host import HostOdometry, repeats_counts
 from p3dx_web.scene.listener import SceneListener
 from protocol import DEFAULT_ROBOT
 
 log = logging.getLogger(__name__)
 DEMO_SWITCH_INTERVAL = 0.0005
-"""s: the demo's emulator paces bytes on a thread of this process; with Python's default 5 ms
-GIL switch interval a busy server starves it (measured: 20 exchanges/s instead of 44)."""
+"""s: with Python's default 5 ms GIL switch interval a busy server starves the link's thread
+(and, with `demo_in_process`, the emulator's: measured 20 exchanges/s instead of 44)."""
 DEMO_TRANSACTION_TIMEOUT = 0.1
-"""s: the in-process emulator shares the GIL, so its answers can be late where a board's
-are not; the demo waits longer before calling an exchange lost."""
+"""s: the demo's board is a process on the same (possibly busy) machine, so its answers can
+be late where a board's are not; the demo waits longer before calling an exchange lost."""
 
 
 def static_dir() -> Path | None:
@@ -149,7 +149,7 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     profile_path = settings.profile or (DEMO_PROFILE_PATH if settings.demo else None)
     profile = load_requests(profile_path) if profile_path else []
     app.state.emulator = None
-    app.state.truth_frame = None
+    app.state.demo = None
     app.state.replay = None
     if settings.replay is not None:
         await _start_replay(app, settings, stack)
@@ -157,8 +157,8 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
     timeout = settings.transaction_timeout
     control_hz, repeated_counts = settings.control_hz, settings.counts_repeat
     if settings.demo:
-        from emulator import Emulator, EmulatorConfig
-        from emulator.transport import serve_pty
+        from emulator import EmulatorConfig
+        from p3dx_web.demo.board import ThreadBoard, start_board
 
         sys.setswitchinterval(min(sys.getswitchinterval(), DEMO_SWITCH_INTERVAL))
         timeout = max(timeout, DEMO_TRANSACTION_TIMEOUT)
@@ -170,11 +170,13 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
         physics = EmulatorConfig.from_mapping({**values, "firmware": settings.firmware})
         control_hz = physics.control_hz  # the demo knows its board's rate exactly
         repeated_counts = repeats_counts(physics)
-        handle = serve_pty(Emulator(physics), baud=115200)
-        stack.callback(handle.close)
-        app.state.emulator = handle
-        app.state.truth_frame = TruthFrame()
-        url = handle.url
+        board = await asyncio.to_thread(start_board, physics,
+                                        in_process=settings.demo_in_process)
+        stack.callback(board.close)
+        app.state.demo = board
+        if isinstance(board, ThreadBoard):
+            app.state.emulator = board.handle  # for tests that reach into the firmware
+        url = board.url
     link = RobotLink(url, poll_hz=settings.poll_hz, crc=settings.crc,
                      transaction_timeout=timeout, profile=profile)
     host_odometry = HostOdometry(DEFAULT_ROBOT, control_hz=control_hz,
@@ -314,6 +316,7 @@ async def _start_viser(app: FastAPI, settings: Settings, controller: RobotContro
         log.warning("p3dx_web.scene.viser_scene is not there: the 3D scene shows no robot")
         return
     scene: Any = RobotScene(server, show_truth=settings.demo)
-    listener = SceneListener(scene, app.state.emulator, app.state.truth_frame)
+    demo_board = app.state.demo
+    listener = SceneListener(scene, demo_board.truth.odom if demo_board is not None else None)
     controller.bus.add_listener(listener)
     stack.callback(controller.bus.remove_listener, listener)  # before viser stops

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from p3dx_web.calibration.profile_store import ProfileStore
@@ -13,20 +14,18 @@ from p3dx_web.core.types import Pose
 from p3dx_web.motion.runner import MotionRunner, server_limits
 
 
-def demo_truth(handle: Any) -> TruthSource:
-    """The emulated robot's true pose (its world frame), read under the emulator's lock."""
+def demo_truth(world: Callable[[], Pose | None]) -> TruthSource:
+    """The emulated robot's true pose in its world frame (`DemoTruth.world`)."""
     def truth() -> Pose | None:
-        with handle.lock:
-            world = handle.emulator.ground_truth
-        return Pose(world.x, world.y, world.theta)
+        return world()
     return truth
 
 
 def make_calibration(app: Any, settings: Settings, controller: RobotController,
                      runner: MotionRunner) -> Calibration:
     """One procedure per app; it writes back to --profile only (never the packaged demo's)."""
-    handle = getattr(app.state, "emulator", None)
+    board = getattr(app.state, "demo", None)
     store = ProfileStore(controller.link.followups, settings.profile)
     return Calibration(controller, runner, store,
-                       demo_truth(handle) if handle is not None else None,
+                       demo_truth(board.truth.world) if board is not None else None,
                        server_limits(settings))

@@ -37,6 +37,9 @@ class Settings(BaseSettings):
     profile: Path | None = None
     demo_profile: Path | None = None
     """With demo: a TOML whose `[emulator]` table is the emulated robot's physics."""
+    demo_in_process: bool = False
+    """With demo: the emulator on a thread of the server (tests that reach into its firmware)
+    instead of its own process (`p3dx_web.demo`), where a busy server cannot stall it."""
     control_hz: float = Field(96e6 / 65536, gt=0.0, allow_inf_nan=False)
     """Hz: the board's real control-loop rate (firmware.md), for the tick correction."""
     repeated_counts: bool | None = None

@@ -18,7 +18,8 @@ async def start_foxglove(app: Any, settings: Settings, controller: RobotControll
     """Register the hub as a bus listener and serve it; both stop with the stack."""
     policy = AccessPolicy.build(settings.token, settings.private, settings.allow_origin)
     sock = bind(settings.host, settings.foxglove_port)
-    hub = FoxgloveHub(controller, emulator=app.state.emulator)
+    hub = FoxgloveHub(controller,
+                      truth=app.state.demo.truth.world if app.state.demo is not None else None)
     server = FoxgloveServer(foxglove_app(hub, policy, control=settings.foxglove_control), sock,
                             ws_max_size=WS_MAX_MESSAGE, ping_interval=WS_PING_INTERVAL,
                             ping_timeout=WS_PING_TIMEOUT)

@@ -11,10 +11,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
 from p3dx_web.core import events
+from p3dx_web.core.types import Pose
 from p3dx_web.foxglove import wsproto
 from p3dx_web.foxglove.robot_model import ROBOT, robot_model, robot_spec
 from p3dx_web.recording.channels import (
@@ -78,9 +80,11 @@ class FoxgloveHub:
         events.StateChanged,
     )
 
-    def __init__(self, controller: RobotController, *, emulator: Any | None = None) -> None:
+    def __init__(self, controller: RobotController, *,
+                 truth: Callable[[], Pose | None] | None = None) -> None:
         self.controller = controller
-        self._emulator = emulator
+        self._truth = truth
+        """The demo's true pose in the emulator's world (`DemoTruth.world`), or None."""
         specs = [*(spec for spec in channel_specs() if spec.topic != ORIGIN), robot_spec()]
         self.channels = [LiveChannel(i + 1, spec) for i, spec in enumerate(specs)]
         self.by_topic = {channel.spec.topic: channel for channel in self.channels}
@@ -209,7 +213,7 @@ class FoxgloveHub:
     async def _periodic(self) -> None:
         last_counters = last_model = 0.0
         while True:
-            await asyncio.sleep(TRUTH_PERIOD if self._emulator is not None else COUNTERS_PERIOD)
+            await asyncio.sleep(TRUTH_PERIOD if self._truth is not None else COUNTERS_PERIOD)
             if not any(session.subscriptions for session in self.sessions):
                 continue
             now = time.time()
@@ -219,7 +223,6 @@ class FoxgloveHub:
             if now - last_model >= MODEL_PERIOD:
                 last_model = now
                 self.publish(ROBOT, now, robot_model(now))
-            if self._emulator is not None:
-                with self._emulator.lock:
-                    truth = self._emulator.emulator.ground_truth
+            truth = self._truth() if self._truth is not None else None
+            if truth is not None:
                 self.publish(*truth_record(now, truth.x, truth.y, truth.theta))

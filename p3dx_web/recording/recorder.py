@@ -31,7 +31,7 @@ landing right after the exchange that made the event)."""
 log = logging.getLogger(__name__)
 
 Counters = Callable[[], dict[str, Any]]
-Truth = Callable[[], tuple[float, float, float]]
+Truth = Callable[[], tuple[float, float, float] | None]
 
 
 class Recorder:
@@ -124,7 +124,9 @@ class Recorder:
                 self.writer.write(counters_record(now, counters))
             if self._truth is not None and now >= next_truth:
                 next_truth = now + TRUTH_PERIOD
-                self.writer.write(truth_record(now, *self._truth()))
+                pose = self._truth()
+                if pose is not None:
+                    self.writer.write(truth_record(now, *pose))
             if stopping:
                 return
             if now >= next_flush:

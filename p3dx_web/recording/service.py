@@ -166,13 +166,12 @@ class RecordingService:
 async def install(app: Any, settings: Settings, controller: RobotController,
                   stack: contextlib.AsyncExitStack) -> RecordingService:
     """The app's recording service (started now with `record`); its files end at shutdown."""
-    handle = app.state.emulator
+    board = app.state.demo
     truth: Truth | None = None
-    if handle is not None:
-        def truth() -> tuple[float, float, float]:
-            with handle.lock:
-                pose = handle.emulator.ground_truth
-            return pose.x, pose.y, pose.theta
+    if board is not None:
+        def truth() -> tuple[float, float, float] | None:
+            pose = board.truth.world()
+            return None if pose is None else (pose.x, pose.y, pose.theta)
     service = RecordingService(settings, controller, asyncio.get_running_loop(), truth=truth)
     stack.push_async_callback(service.close)
     if settings.record:

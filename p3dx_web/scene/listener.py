@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 from p3dx_web.core import events
 from p3dx_web.core.types import Pose
-from p3dx_web.odometry.host import TruthFrame
 
 TRUTH_PERIOD = 0.25
 """s: how often the demo's ground truth is drawn (a few Hz)."""
@@ -20,11 +20,10 @@ class SceneListener:
 
     accepts: tuple[type[events.Event], ...] = (events.Odometry,)
 
-    def __init__(self, scene: Any, emulator_handle: Any | None = None,
-                 truth_frame: TruthFrame | None = None) -> None:
+    def __init__(self, scene: Any, truth: Callable[[], Pose | None] | None = None) -> None:
+        """truth: the demo's true pose in the odom frame (`DemoTruth.odom`), or None."""
         self.scene = scene
-        self._handle = emulator_handle
-        self._truth_frame = truth_frame or TruthFrame()
+        self._truth = truth
         self._last_truth = 0.0
         self._resets: int | None = None
 
@@ -43,14 +42,13 @@ class SceneListener:
         if firmware is not None:
             self.scene.update_firmware(firmware["x"], firmware["y"], firmware["theta"])
         now = time.monotonic()
-        handle = self._handle
-        if handle is not None and now - self._last_truth >= TRUTH_PERIOD:
+        truth = self._truth
+        if truth is not None and now - self._last_truth >= TRUTH_PERIOD:
             self._last_truth = now
-            with handle.lock:
-                truth = handle.emulator.ground_truth
-            shown = self._truth_frame.apply(Pose(truth.x, truth.y, truth.theta))
-            self.scene.update_truth(shown.x, shown.y, shown.theta)
+            shown = truth()
+            if shown is not None:
+                self.scene.update_truth(shown.x, shown.y, shown.theta)
 
     def stop(self) -> None:
         """Draw nothing more (viser stops after this)."""
-        self._handle = None
+        self._truth = None

@@ -37,8 +37,8 @@ def test_demo_profile_sets_the_emulated_physics(tmp_path: Path) -> None:
     profile = tmp_path / "wide.toml"
     profile.write_text("[emulator]\ntrue_baseline = 0.3465\n")
     with running_client(Settings(demo=True, viser=False, demo_profile=profile)) as client:
-        handle = client.app.state.emulator  # type: ignore[attr-defined]
-        assert handle.emulator.config.true_baseline == 0.3465
+        board = client.app.state.demo  # type: ignore[attr-defined]
+        assert board.config.true_baseline == 0.3465  # as the board's process reported it
         assert controller_of(client).config.robot.baseline == pytest.approx(0.33)
 
 

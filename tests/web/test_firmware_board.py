@@ -184,7 +184,8 @@ def test_uart_error_is_not_a_stop_the_zero_goes_out(board: EmulatorHandle) -> No
 
 @pytest.fixture
 def demo_client() -> Iterator[TestClient]:
-    with TestClient(create_app(Settings(demo=True, viser=False)), base_url=BASE_URL) as client:
+    with TestClient(create_app(Settings(demo=True, viser=False, demo_in_process=True)),
+                    base_url=BASE_URL) as client:
         controller = controller_of(client)
         wait_for(lambda: controller.link.ready and controller.mode.value == "config",
                  timeout=20.0, what="the demo up in Config")

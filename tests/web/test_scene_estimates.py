@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import threading
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -13,7 +11,7 @@ import viser
 from emulator import Emulator, physics
 from p3dx_web.core import events
 from p3dx_web.core.types import Pose
-from p3dx_web.odometry.host import TruthFrame
+from p3dx_web.demo.truth import DemoTruth
 from p3dx_web.scene.listener import SceneListener
 from p3dx_web.scene.viser_scene import RobotScene
 from tests.web.test_scene import VirtualClock, clock, server  # noqa: F401  (fixtures)
@@ -45,19 +43,21 @@ def test_listener_draws_host_pose_board_trail_and_truth_in_the_odom_frame(
     scene = RobotScene(server, show_truth=True, clock=clock)
     board = Emulator()
     board.body.pose = physics.Pose(2.0, 0.0, 0.0)  # where the physical robot stands
-    frame = TruthFrame()
-    handle = SimpleNamespace(lock=threading.Lock(), emulator=board)  # EmulatorHandle's shape
-    listener = SceneListener(scene, handle, frame)
+    truth = DemoTruth(lambda: Pose(board.ground_truth.x, board.ground_truth.y,
+                                   board.ground_truth.theta))
+    listener = SceneListener(scene, truth.odom)
     listener.on_event(events.Odometry(0.0, message(1.0, 0.5)))
     scene.flush()
     np.testing.assert_allclose(scene.odometry.frame.position, (1.0, 0.0, 0.0))
     assert scene.firmware.pose == (0.5, 0.0, 0.0)
     assert scene.truth is not None
     np.testing.assert_allclose(scene.truth.frame.position, (2.0, 0.0, 0.0))
-    frame.rebase(Pose(2.0, 0.0, 0.0), Pose(0.0, 0.0, math.pi / 2))  # a reset to (0, 0, 90°)
+    truth.rebase(Pose(0.0, 0.0, math.pi / 2))  # a reset to (0, 0, 90°)
     listener.on_event(events.Odometry(0.0, message(0.0, 0.5, resets=1)))
     scene.flush()
     assert scene.trail.point_count == 1, "a reset starts a new trail"
     np.testing.assert_allclose(scene.truth.frame.position, (0.0, 0.0, 0.0), atol=1e-12)
-    shown = frame.apply(Pose(3.0, 0.0, 0.0))
+    board.body.pose = physics.Pose(3.0, 0.0, 0.0)
+    shown = truth.odom()
+    assert shown is not None
     assert (round(shown.x, 9), round(shown.y, 9), shown.theta) == (0.0, 1.0, math.pi / 2)

@@ -9,8 +9,6 @@ from fastapi import APIRouter, Request
 from p3dx_web.api.deps import Controller
 from p3dx_web.control.controller import CommandRefused
 from p3dx_web.core.schemas import OdometryReset
-from p3dx_web.core.types import Pose
-from p3dx_web.odometry.host import TruthFrame
 
 router = APIRouter(prefix="/api/odometry", tags=["odometry"])
 BOARD_NOTE = ("the board's own pose is unchanged: the firmware can only reset it at power-up; "
@@ -28,12 +26,9 @@ async def reset(request: Request, controller: Controller,
     target = body or OdometryReset()
     pose = controller.odometry.reset(target.x, target.y, target.theta)
     controller.publish_origin("reset")  # a replay starts a new odom frame here too
-    frame: TruthFrame | None = getattr(request.app.state, "truth_frame", None)
-    handle = getattr(request.app.state, "emulator", None)
-    if frame is not None and handle is not None:
-        with handle.lock:
-            truth = handle.emulator.ground_truth
-        frame.rebase(Pose(truth.x, truth.y, truth.theta), pose)
+    board = getattr(request.app.state, "demo", None)
+    if board is not None:
+        board.truth.rebase(pose)
     latest = controller.latest_odometry
     return {
         "pose": {"x": pose.x, "y": pose.y, "theta": pose.theta},

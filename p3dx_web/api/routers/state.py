@@ -12,7 +12,6 @@ from fastapi import APIRouter, HTTPException, Request
 from p3dx_web import __version__
 from p3dx_web.api.deps import AppSettings, Controller
 from p3dx_web.core.schemas import config_body
-from p3dx_web.core.types import Pose
 
 router = APIRouter(prefix="/api", tags=["state"])
 
@@ -71,13 +70,11 @@ async def state(request: Request, controller: Controller) -> dict[str, Any]:
 def demo_truth(request: Request, odometry: dict[str, Any] | None) -> dict[str, Any]:
     """In demo: the emulator's true pose in the odom frame of the last reset, and how far
     each estimate has drifted from it (the board's in its own frame, set at power-up)."""
-    handle = getattr(request.app.state, "emulator", None)
-    frame = getattr(request.app.state, "truth_frame", None)
-    if handle is None or frame is None:
+    board = getattr(request.app.state, "demo", None)
+    world = board.truth.world() if board is not None else None
+    truth = board.truth.odom() if board is not None else None
+    if world is None or truth is None:
         return {}
-    with handle.lock:
-        world = handle.emulator.ground_truth
-    truth = frame.apply(Pose(world.x, world.y, world.theta))
     out: dict[str, Any] = {"truth": {"x": truth.x, "y": truth.y, "theta": truth.theta}}
     if odometry is not None:
         out["drift"] = {"host": _drift(odometry["pose"], truth),
