@@ -169,6 +169,34 @@ class RobotScene:
                 TrailView(server, "/truth/trail", TRUTH_TRAIL_COLOUR, trail_factory(),
                           z=0.003, thickness=0.01))
         self._add_gui()
+        server.on_client_connect(self._on_connect)
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        """A new client (a reload) gets the robot, its trails and the camera at once.
+
+        Robot frames and trail chunks are scene state viser replays to every new client;
+        the camera is not: "Follow robot" moves cameras only when the robot moves, so a new
+        client at rest would look at the origin. It is centred on its first camera report
+        (viser knows a client's camera only from then on).
+        """
+        centred = threading.Event()
+
+        def first_report(_camera: viser.CameraHandle) -> None:
+            if not centred.is_set():
+                centred.set()
+                self._centre(client)
+        client.camera.on_update(first_report)
+
+    def _centre(self, client: viser.ClientHandle) -> None:
+        """Point one client's camera at the robot from the initial offset, if following."""
+        with self._lock:
+            pose = self.odometry.pose
+            if pose is None or not self.follow_checkbox.value:
+                return
+            x, y, _ = pose
+            dx, dy, dz = INITIAL_CAMERA_OFFSET
+            client.camera.position = (x + dx, y + dy, dz)
+            client.camera.look_at = (x, y, 0.0)  # after position: that one shifts look_at too
 
     def _add_gui(self) -> None:
         """View-only controls: nothing here reaches the robot."""

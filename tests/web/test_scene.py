@@ -303,6 +303,10 @@ def test_gui_clear_button_and_follow_checkbox_over_the_websocket(
         wait_until(lambda: len(server.get_clients()) == 1, "the client to be registered")
         camera = next(iter(server.get_clients().values())).camera
         wait_until(lambda: camera._state.update_timestamp != 0.0, "the client's camera")
+        last = 19 * 0.05  # a new client is centred on the robot at rest at once (issue 26)
+        wait_until(lambda: bool(np.allclose(camera.look_at, (last, 0.0, 0.0))), "camera on robot")
+        camera.position = (-2.0, -2.0, 2.0)  # the user moves it away, as first reported
+        camera.look_at = (0.0, 0.0, 0.0)
 
         send(ws, "GuiUpdateMessage", uuid=gui_uuid(scene.clear_button), updates={"value": True})
         wait_until(lambda: scene.trail.point_count == 0, "the Clear trail button")
@@ -313,10 +317,40 @@ def test_gui_clear_button_and_follow_checkbox_over_the_websocket(
         wait_until(lambda: not scene.follow_robot, "Follow robot unticked")
         send(ws, "GuiUpdateMessage", uuid=gui_uuid(scene.follow_checkbox), updates={"value": True})
         wait_until(lambda: scene.follow_robot, "the Follow robot checkbox")
-        last = 19 * 0.05  # ticking the box centres the camera on the robot at rest at once
+        # ticking the box centres the camera on the robot at rest at once
         wait_until(lambda: bool(np.allclose(camera.look_at, (last, 0.0, 0.0))), "camera on robot")
         np.testing.assert_allclose(camera.position, (last - 2.0, -2.0, 2.0))
         scene.update_pose(3.0, 1.0, 0.0)
         scene.flush()
         np.testing.assert_allclose(camera.look_at, (3.0, 1.0, 0.0))
         np.testing.assert_allclose(camera.position, (1.0, -1.0, 2.0))  # same offset as before
+
+
+def test_a_new_client_sees_the_parked_robot_its_trail_and_the_camera_on_it_at_once(
+    server: viser.ViserServer, clock: VirtualClock,
+) -> None:
+    """Issue 26 item 4: after a reload the robot at rest was off-screen until it moved."""
+    scene = RobotScene(server, show_truth=False, clock=clock)
+    drive_line(scene, clock, 0.0, 20)
+    scene.update_pose(3.55, -1.65, 0.5)
+    scene.flush()  # parked there: nothing more will be sent
+    with viser_client(server) as ws:
+        seen: dict[str, Any] = {}
+
+        def robot_and_trail(message: dict[str, Any]) -> bool:
+            name = str(message.get("name"))
+            if message.get("type") == "SetPositionMessage" and name == "/odometry/robot":
+                seen["robot"] = tuple(message["position"])
+            if "/odometry/trail/chunk_" in name:
+                seen["trail"] = True
+            return seen.get("robot") == pytest.approx((3.55, -1.65, 0.0)) and "trail" in seen
+        receive_until(ws, robot_and_trail, "the parked robot and its trail")
+        send(ws, "ViewerCameraMessage", wxyz=(1.0, 0.0, 0.0, 0.0), position=(-1.1, -1.1, 1.0),
+             fov=1.0, near=0.01, far=100.0, image_height=480, image_width=640,
+             look_at=(0.0, 0.0, 0.0), up_direction=(0.0, 0.0, 1.0))
+        looked = receive_until(ws, lambda m: m.get("type") == "SetCameraLookAtMessage",
+                               "the camera on the robot")
+        assert tuple(looked["look_at"]) == pytest.approx((3.55, -1.65, 0.0))
+        camera = next(iter(server.get_clients().values())).camera
+        wait_until(lambda: bool(np.allclose(camera.position, (2.45, -2.75, 1.0))),
+                   "the camera at the initial offset from the robot")
