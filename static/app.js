@@ -4,6 +4,7 @@ import { ReconnectingSocket, accessToken, callApi, describeResult } from "./api.
 import { setupConfigForms, updateConfigForms } from "./config.js";
 import { EventLog, boardEventText, stateChanges } from "./eventlog.js";
 import { SceneFocusGuard } from "./focus.js";
+import { SceneEmbed } from "./scene.js";
 import { setupPowerCycle } from "./firmware.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
@@ -103,6 +104,9 @@ document.addEventListener("visibilitychange", () => {
   if (document.visibilityState === "hidden") stopDriving();
 });
 window.addEventListener("pagehide", () => stopDriving());
+
+// The scene: off on request (remembered per browser), not drawn while the tab is hidden.
+const scene = new SceneEmbed($("viser-frame"), $("scene-toggle"), $("scene-off-note"));
 
 // A click or drag in the 3D scene must not take the keyboard (and Space) away from the page.
 new SceneFocusGuard($("viser-frame"), $("focus-sink"), {
@@ -362,7 +366,7 @@ async function loadInfo() {
     speedSlider.step = String(Math.max(0.01, limits.max_linear / 40));
     speedSlider.value = String(limits.max_linear / 2);
   }
-  if (state.info.viser_url) $("viser-frame").src = sceneUrl(state.info.viser_url);
+  scene.setUrl(state.info.viser_url ? sceneUrl(state.info.viser_url) : null);
   setupPowerCycle(state.info, showMessage);
   const demo = state.info.demo ? " · demo (emulated robot)" : "";
   $("scene-legend").hidden = !(state.info.demo && state.info.viser_url);
