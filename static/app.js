@@ -5,7 +5,7 @@ import { setupConfigForms, updateConfigForms } from "./config.js";
 import { EventLog, boardEventText, stateChanges } from "./eventlog.js";
 import { SceneFocusGuard } from "./focus.js";
 import { SceneEmbed } from "./scene.js";
-import { setupPowerCycle } from "./firmware.js";
+import { setupBoardPanel, setupPowerCycle } from "./firmware.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
 import { KeyboardInput } from "./keyboard.js";
@@ -368,6 +368,7 @@ async function loadInfo() {
   }
   scene.setUrl(state.info.viser_url ? sceneUrl(state.info.viser_url) : null);
   setupPowerCycle(state.info, showMessage);
+  setupBoardPanel(state.info, showMessage);
   const demo = state.info.demo ? " · demo (emulated robot)" : "";
   $("scene-legend").hidden = !(state.info.demo && state.info.viser_url);
   $("about").textContent = `p3dx-web ${state.info.version ?? ""}${demo} · poll ${state.info.poll_hz ?? "?"} Hz`;

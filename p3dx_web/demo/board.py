@@ -3,7 +3,7 @@
 `ChildBoard` (the default) runs `p3dx_web.demo.child` in a process of its own; `ThreadBoard`
 runs the emulator on a thread of this process, for tests that reach into its internals.
 Both offer the same surface: `url`, `truth` (a `DemoTruth`), `config`, `power_cycle()`,
-`board(command)` and `close()`. A child that dies is an unplugged board: its pty closes, the
+`control(action)` and `close()`. A child that dies is an unplugged board: its pty closes, the
 link goes down, and every command fails with `BoardGone` at once instead of waiting.
 """
 
@@ -19,7 +19,7 @@ import threading
 import time
 from typing import Any
 
-from emulator import Emulator, EmulatorConfig
+from emulator import Emulator, EmulatorConfig, controls
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.core.types import Pose
 from p3dx_web.demo.truth import DemoTruth
@@ -148,9 +148,10 @@ class ChildBoard:
         """The board's reset button: firmware at power-up, the robot where it is."""
         self.request("power_cycle")
 
-    def board(self, command: str) -> Any:
-        """One board control line (buttons, UART error, battery, dump); its result."""
-        return self.request("board", command=command)
+    def control(self, action: controls.BoardAction) -> Any:
+        """A board input (button edge, UART error, battery) or a dump; the dump's state."""
+        return self.request("board", action=action.name, uart_error=action.uart_error,
+                            volts=action.volts)
 
     def kill(self) -> None:
         """End the child at once (a crash, for tests): the link then sees an unplugged board."""
@@ -195,12 +196,10 @@ class ThreadBoard:
         """The board's reset button."""
         self.handle.power_cycle()
 
-    def board(self, command: str) -> Any:
-        """One board control line, applied under the handle's lock."""
-        from p3dx_web.demo.child import _board_command
-
+    def control(self, action: controls.BoardAction) -> Any:
+        """A board input or a dump, on the emulator's thread."""
         try:
-            return _board_command(self.handle, command)
+            return self.handle.control(action)
         except ValueError as exc:
             raise BoardRefused(str(exc)) from None
 

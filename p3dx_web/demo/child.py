@@ -6,8 +6,9 @@ real board, and speaks JSON lines with the server on stdin/stdout (the side chan
 - out: `{"ready": PTY, "config": {...}}` once; then `{"truth": [x, y, theta]}` every
   TRUTH_PERIOD; `{"id": N, "ok": true, "result": ...}` or `{"id": N, "error": TEXT}` per
   command;
-- in: `{"id": N, "op": "power_cycle"}` or `{"id": N, "op": "board", "command": LINE}` (a
-  board control line of `emulator.controls`: buttons, UART errors, battery, dump).
+- in: `{"id": N, "op": "power_cycle"}` or `{"id": N, "op": "board", "action": NAME,
+  "uart_error": CODE, "volts": V}` (an `emulator.controls.BoardAction`: buttons, a UART
+  error, the battery, a dump of the board's state).
 
 Its pacing and control loop never wait for the server's interpreter lock. It exits when its
 stdin closes (the server stopped or died); SIGINT is left to the server, which stops the link
@@ -27,7 +28,7 @@ import sys
 import time
 from typing import Any
 
-from emulator import Emulator, EmulatorConfig
+from emulator import Emulator, EmulatorConfig, controls
 from emulator.transport import EmulatorHandle, serve_pty
 
 TRUTH_PERIOD = 0.05
@@ -49,15 +50,10 @@ def _send(message: dict[str, Any]) -> None:
     sys.stdout.flush()
 
 
-def _board_command(handle: EmulatorHandle, line: str) -> Any:
-    """One board control line (`emulator.controls`), applied under the handle's lock."""
-    try:
-        from emulator import controls  # type: ignore[attr-defined,unused-ignore]
-    except ImportError:  # an emulator without the control set
-        raise ValueError("this emulator has no board controls") from None
-    action = controls.parse(line)
-    with handle.lock:
-        return controls.apply(action, handle.emulator)
+def board_action(fields: dict[str, Any]) -> controls.BoardAction:
+    """The board action a command's fields name (ValueError for one no board takes)."""
+    return controls.BoardAction(str(fields.get("action")), uart_error=fields.get("uart_error"),
+                                volts=fields.get("volts"))
 
 
 def handle_command(handle: EmulatorHandle, request: dict[str, Any]) -> dict[str, Any]:
@@ -69,13 +65,10 @@ def handle_command(handle: EmulatorHandle, request: dict[str, Any]) -> dict[str,
             handle.power_cycle()
             result: Any = None
         elif op == "board":
-            command = request.get("command")
-            if not isinstance(command, str):
-                raise ValueError("board takes a command line")
-            result = _board_command(handle, command)
+            result = handle.control(board_action(request))
         else:
             raise ValueError(f"unknown op {op!r}")
-    except ValueError as exc:
+    except (ValueError, RuntimeError) as exc:
         return {"id": ident, "error": str(exc)}
     return {"id": ident, "ok": True, "result": result}
 
