@@ -36,5 +36,19 @@ def test_a_crashed_demo_board_is_an_unplugged_board_and_nothing_hangs() -> None:
         assert response.status_code == 503, response.text
         assert "not running" in response.json()["detail"]
         assert time.monotonic() - began < 5.0, "the server waited on a dead board"
+        board_input = client.post("/api/demo/board", json={"action": "dump"})
+        assert board_input.status_code == 503, board_input.text
         state = client.get("/api/state").json()
         assert state["link"]["connected"] is False
+
+
+def test_board_inputs_cross_into_the_board_process() -> None:
+    with running_client(Settings(demo=True, viser=False)) as client:
+        dump = client.post("/api/demo/board", json={"action": "dump"})
+        assert dump.status_code == 200, dump.text
+        assert dump.json()["board"]["mode"] == "config"
+        battery = client.post("/api/demo/board", json={"action": "battery", "volts": 11.7})
+        assert battery.json()["board"]["battery_volts"] == 11.7
+        assert client.post("/api/demo/board", json={"action": "user-press"}).status_code == 200
+        again = client.post("/api/demo/board", json={"action": "user-press"})
+        assert again.status_code == 409 and "already down" in again.json()["detail"]
