@@ -148,8 +148,11 @@ class RobotScene:
         scene.set_up_direction("+z")
         server.initial_camera.position = INITIAL_CAMERA_OFFSET
         server.initial_camera.look_at = (0.0, 0.0, 0.0)
+        # No shadows: each frame would draw the scene again into cascaded shadow maps, which
+        # in software WebGL (no GPU) costs more than the scene itself (viser's own advice).
+        scene.configure_default_lights(cast_shadow=False)
         scene.add_grid("/ground", width=20.0, height=20.0, plane="xy", cell_size=0.25,
-                       section_size=1.0, infinite_grid=True)
+                       section_size=1.0, infinite_grid=True, shadow_opacity=0.0)
         self.odometry = _TrackedPose(
             add_robot_model(server, "/odometry/robot", ODOMETRY_COLOURS),
             TrailView(server, "/odometry/trail", ODOMETRY_TRAIL_COLOUR, trail_factory(),

@@ -277,8 +277,17 @@ def test_a_websocket_client_is_served_the_scene(
     with urllib.request.urlopen(f"http://127.0.0.1:{server.get_port()}/") as page:
         assert page.status == 200 and b"<html" in page.read().lower()
     with viser_client(server) as ws:
-        body = receive_until(ws, lambda m: m.get("name") == "/odometry/robot/body",
-                             "the robot body")
+        seen: dict[str, dict[str, Any]] = {}
+
+        def lights_and_body(message: dict[str, Any]) -> bool:
+            if message.get("type") == "EnableLightsMessage":
+                seen["lights"] = message
+            if message.get("name") == "/odometry/robot/body":
+                seen["body"] = message
+            return len(seen) == 2
+        receive_until(ws, lights_and_body, "the lights' configuration and the robot body")
+        assert seen["lights"]["cast_shadow"] is False  # no shadow passes in software WebGL
+        body = seen["body"]
         assert body["type"] == "BoxMessage"
         assert tuple(body["props"]["dimensions"]) == pytest.approx(BODY_SIZE)
         scene.update_pose(0.7, 0.1, 0.0)
