@@ -105,9 +105,10 @@ class Rig:
 
 
 @contextmanager
-def rig(poll_hz: float, **overrides: Any) -> Iterator[Rig]:
+def rig(poll_hz: float, *, board_process: bool = False, **overrides: Any) -> Iterator[Rig]:
     """The live rig at poll_hz, in Run mode, its serial port's writes stamped; overrides are
-    more settings (an output to switch on)."""
+    more settings (an output to switch on); board_process: the emulator in a child process
+    (`p3dx_web.demo.board.ChildBoard`) instead of a thread of this one."""
     written: list[tuple[float, Any]] = []
     original = FramedPort.__init__
 
@@ -126,7 +127,14 @@ def rig(poll_hz: float, **overrides: Any) -> Iterator[Rig]:
 
     FramedPort.__init__ = stamped_init  # type: ignore[method-assign]
     try:
-        with serve_pty(Emulator(EmulatorConfig(watchdog_ms=600_000)), baud=115200) as handle:
+        board: Any
+        if board_process:  # the board in a process of its own, as the demo runs it
+            from p3dx_web.demo.board import ChildBoard
+
+            board = contextlib.closing(ChildBoard(EmulatorConfig(watchdog_ms=600_000)))
+        else:
+            board = serve_pty(Emulator(EmulatorConfig(watchdog_ms=600_000)), baud=115200)
+        with board as handle:
             values: dict[str, Any] = {
                 "serial": handle.url, "viser": False, "poll_hz": poll_hz,
                 "profile": DEMO_PROFILE_PATH, "command_timeout": 2.0,

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 from p3dx_web.core.settings import Settings
 from p3dx_web.demo.board import ChildBoard
+from tests.recording.reading import finished, recorded_json
 from tests.waiting import wait_for
 from tests.web.conftest import controller_of, running_client
 from tests.web.test_host_odometry import drive, run_mode
@@ -52,3 +54,18 @@ def test_board_inputs_cross_into_the_board_process() -> None:
         assert client.post("/api/demo/board", json={"action": "user-press"}).status_code == 200
         again = client.post("/api/demo/board", json={"action": "user-press"})
         assert again.status_code == 409 and "already down" in again.json()["detail"]
+
+
+def test_the_demo_recording_holds_the_truth_from_the_board_process(tmp_path: Path) -> None:
+    settings = Settings(demo=True, viser=False, record_dir=tmp_path)
+    with running_client(settings) as client:
+        assert client.post("/api/recording", json={"active": True}).json()["active"] is True
+        run_mode(client)
+        drive(client, 0.3, 0.0, 1.5, lossy=True)
+        assert client.post("/api/recording", json={"active": False}).json()["active"] is False
+        finished(client)
+        [item] = client.get("/api/recordings").json()
+        data = client.get(f"/api/recordings/{item['name']}").content
+    truths = recorded_json(data, "/truth")
+    assert len(truths) >= 2, "the truth every recorder period"
+    assert max(t["x"] for t in truths) > 0.1, truths[-1]  # it moved with the robot

@@ -1,0 +1,174 @@
+"""The server's own critical path: a /ws/teleop message in → its frame on the wire, with every
+output on vs all off, from a scripted client (no browser), so the figure is the server's share.
+
+"On" is the 3D scene server with one scene client (a websocket reading every message, as a
+browser's would, minus the drawing), a recording, one Foxglove client subscribed to every
+channel, one ROS 2 subscriber of `odometry` and 10 `/ws/odometry` clients, every client
+reading in a process or thread of its own. The board is an emulator in a child process
+(`p3dx_web.demo.board.ChildBoard`, as the demo runs it), so only the server shares this
+process's interpreter. On and off take turns, so load drift hits both alike.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import random
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from websockets.sync.client import connect
+
+from .common import Row, percentile
+from .foxglove import _with_client
+from .latency import Rig, _f32, _velocity_is, rig
+from .rig import wait_for
+
+POLL_HZ = 50.0
+EXCHANGE_MS = 2 * 41 * 10 / 115200 * 1e3
+ODOMETRY_CLIENTS = 10
+
+
+class Drain:
+    """Websocket clients on threads, each reading everything it is sent until closed."""
+
+    def __init__(self) -> None:
+        self.stop = threading.Event()
+        self.threads: list[threading.Thread] = []
+        self.received = 0
+
+    def add(self, url: str, *, subprotocols: list[str] | None = None,
+            first: bytes | None = None) -> None:
+        socket = connect(url, subprotocols=subprotocols, open_timeout=10,  # type: ignore[arg-type]
+                         max_queue=None)
+        if first is not None:
+            socket.send(first)
+
+        def read() -> None:
+            try:
+                with socket:
+                    while not self.stop.is_set():
+                        try:
+                            socket.recv(timeout=0.2)
+                            self.received += 1
+                        except TimeoutError:
+                            continue
+            except Exception:  # the server closed it (it stops first): nothing more to read
+                return
+
+        thread = threading.Thread(target=read, name="bench-drain", daemon=True)
+        thread.start()
+        self.threads.append(thread)
+
+    def close(self) -> None:
+        self.stop.set()
+        for thread in self.threads:
+            thread.join(timeout=5)
+
+
+def _camera_message() -> bytes:
+    """A viser client's first camera report (msgpack), as a browser sends it."""
+    import msgspec
+
+    return msgspec.msgpack.encode({
+        "type": "ViewerCameraMessage", "wxyz": (1.0, 0.0, 0.0, 0.0),
+        "position": (-1.1, -1.1, 1.0), "fov": 1.0, "near": 0.01, "far": 100.0,
+        "image_height": 800, "image_width": 900, "look_at": (0.0, 0.0, 0.0),
+        "up_direction": (0.0, 0.0, 1.0)})
+
+
+@contextlib.contextmanager
+def outputs(on: bool) -> Iterator[Rig]:
+    """The rig with every output and its clients on, or none."""
+    from .ros2 import DOMAIN, Subscriber
+
+    with tempfile.TemporaryDirectory(prefix="p3dx-bench-rec-") as scratch:
+        overrides: dict[str, Any] = {}
+        if on:
+            overrides = {"viser": True, "viser_port": 0, "record": True,
+                         "record_dir": Path(scratch), "foxglove": True, "foxglove_port": 0,
+                         "ros2": True, "ros2_domain_id": DOMAIN}
+        subscriber = Subscriber() if on else None
+        drain = Drain()
+        fox = None
+        try:
+            with rig(POLL_HZ, board_process=True, **overrides) as r:
+                if on:
+                    app = r.app
+                    wait_for(app.state.ros2.ready.is_set, timeout=60, what="ROS 2 node")
+                    assert subscriber is not None
+                    wait_for(lambda: subscriber.delays(), timeout=60, what="odometry over DDS")
+                    import viser
+
+                    viser_url = app.state.viser_url.replace("http", "ws", 1).rstrip("/")
+                    drain.add(viser_url, subprotocols=[f"viser-v{viser.__version__}"],
+                              first=_camera_message())
+                    ws = r.url.replace("http", "ws", 1) + "/ws/odometry"
+                    for _ in range(ODOMETRY_CLIENTS):
+                        drain.add(ws)
+                    fox = _with_client(r, 3600.0)
+                    assert app.state.recording is not None
+                yield r
+        finally:
+            drain.close()
+            if fox is not None:
+                fox.kill()
+                fox.wait()
+            if subscriber is not None:
+                subscriber.close()
+
+
+def latencies(r: Rig, count: int) -> tuple[list[float], int]:
+    """ms from the server's receipt of each teleop message to its frame at the port, and how
+    many never reached the port within 2 s (counted, not timed)."""
+    rng = random.Random(1)
+    found, lost = [], 0
+    with r.socket() as socket:
+        for k in range(count):
+            linear = 0.1 + 0.001 * (k % 100)
+            text = json.dumps({"linear": linear, "angular": 0.0})
+            mark, sent = r.mark, time.perf_counter()
+            socket.send(text)
+            try:
+                arrived = r.arrival(mark, sent, _velocity_is(_f32(linear)))
+            except RuntimeError:
+                lost += 1
+                continue
+            found.append((arrived - r.received.get(text, sent)) * 1e3)
+            time.sleep(rng.uniform(0.02, 0.05))  # a teleop page's rate, at a random phase
+    return found, lost
+
+
+def run(quick: bool = False) -> list[Row]:
+    """All outputs on ÷ all off: teleop → wire p99 from the server's receipt."""
+    count, rounds = (8, 1) if quick else (150, 2)
+    measured: dict[bool, list[float]] = {False: [], True: []}
+    lost = {False: 0, True: 0}
+    stalls = {False: 0, True: 0}
+    for _ in range(rounds):
+        for on in (False, True):
+            with outputs(on) as r:
+                stats = r.app.state.controller.link.stats
+                before = stats.stalls
+                found, missing = latencies(r, count)
+                measured[on] += found
+                lost[on] += missing
+                stalls[on] += stats.stalls - before
+    off99, on99 = (percentile(measured[on], 99) for on in (False, True))
+    budget = EXCHANGE_MS + 1.0
+    return [
+        Row("teleop → wire p99 from server receipt, all outputs off", off99, "ms",
+            f"n={len(measured[False])}, {lost[False]} never sent within 2 s, link stalls "
+            f"{stalls[False]}; poll {POLL_HZ:g} Hz; board in its own process"),
+        Row("teleop → wire p99 from server receipt, all outputs on", on99, "ms",
+            f"n={len(measured[True])}, {lost[True]} never sent within 2 s, link stalls "
+            f"{stalls[True]}; scene + 1 scene client, recording, 1 Foxglove client, "
+            f"1 ROS 2 subscriber, {ODOMETRY_CLIENTS} /ws/odometry clients"),
+        Row("teleop → wire p99, off ÷ on", off99 / on99, "ratio", "target ≥ 0.97"),
+        Row("teleop → wire p99 all on ÷ (one exchange + 1 ms)", on99 / budget, "ratio",
+            f"{budget:.2f} ms budget; target ≤ 1"),
+    ]
