@@ -14,8 +14,8 @@ from pathlib import Path
 
 from .common import Row
 
-BENCHMARKS = ["codec", "link", "latency", "browser_latency", "page_cpu", "critical_path",
-              "fanout", "footprint",
+BENCHMARKS = ["codec", "link", "latency", "browser_latency", "scene_latency", "page_cpu",
+              "critical_path", "fanout", "footprint",
               "emulator", "recording", "foxglove", "odometry", "motion", "calibration",
               "ros2"]
 RESULTS = Path(__file__).with_name("RESULTS.md")
