@@ -97,7 +97,9 @@ def scene_on(page: Any, on: bool) -> None:
     """Set the page's scene control as a user would; wait for the canvas when on."""
     state = page.get_by_test_id("viser-frame").get_attribute("data-state")
     if (state != "off") != on:
-        page.get_by_test_id("scene-toggle").click()
+        # The button's own click handler; not Playwright's click, whose wait for a "stable"
+        # element needs the page's animation frames (late by seconds on a loaded machine).
+        page.get_by_test_id("scene-toggle").dispatch_event("click")
     if on:
         frame = page.get_by_test_id("viser-frame").element_handle().content_frame()
         frame.wait_for_selector("canvas", timeout=120_000)

@@ -46,7 +46,8 @@ def test_scene_off_is_remembered_and_a_hidden_tab_stops_the_scene(page: Page,
     page.evaluate("window.__setHidden(false)")
     wait_until(lambda: frame_state(page)["display"] != "none", 10, "the scene back")
 
-    toggle.click()
+    assert toggle.is_visible()
+    toggle.dispatch_event("click")  # its handler, without Playwright's wait for still frames
     wait_until(lambda: frame_state(page)["src"] == "about:blank", 10, "the scene unloaded")
     assert page.get_by_test_id("scene-off-note").is_visible()
     assert toggle.inner_text() == "Scene on"
@@ -55,6 +56,6 @@ def test_scene_off_is_remembered_and_a_hidden_tab_stops_the_scene(page: Page,
     wait_until(lambda: page.get_by_test_id("scene-toggle").is_visible(), 20, "the page back")
     assert frame_state(page)["src"] == "about:blank", "off is remembered by this browser"
     assert frame_state(page)["state"] == "off"
-    page.get_by_test_id("scene-toggle").click()
+    page.get_by_test_id("scene-toggle").dispatch_event("click")
     wait_until(lambda: viser_port in str(frame_state(page)["src"]), 10, "the scene on again")
     assert not page.get_by_test_id("scene-off-note").is_visible()
