@@ -150,7 +150,8 @@ def browser_rig(poll_hz: float, scene: bool = True) -> Iterator[BrowserRig]:
     check_chromium()
     with tempfile.TemporaryDirectory(prefix="p3dx-bench-") as scratch:
         tap_path = Path(scratch) / "wire.tap"
-        extra = ["--poll-hz", f"{poll_hz:g}", *([] if scene else ["--no-viser"])]
+        extra = ["--poll-hz", f"{poll_hz:g}", "--no-foxglove",  # its port may be taken
+                 *([] if scene else ["--no-viser"])]
         with TappedDemo(tap_path, *extra) as demo, sync_playwright() as playwright:
             base = demo.wait_ready()
             browser = playwright.chromium.launch(executable_path=str(CHROMIUM),

@@ -131,7 +131,7 @@ def measure(window: float, soak: float) -> tuple[dict[str, float], dict[str, int
 
     check_chromium()
     cores: dict[str, float] = {}
-    with DemoProcess() as demo, sync_playwright() as playwright:
+    with DemoProcess("--no-foxglove") as demo, sync_playwright() as playwright:
         base = demo.wait_ready()
         browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
         try:
