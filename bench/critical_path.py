@@ -4,9 +4,10 @@ output on vs all off, from a scripted client (no browser), so the figure is the 
 "On" is the 3D scene server with one scene client (a websocket reading every message, as a
 browser's would, minus the drawing), a recording, one Foxglove client subscribed to every
 channel, one ROS 2 subscriber of `odometry` and 10 `/ws/odometry` clients, every client
-reading in a process or thread of its own. The board is an emulator in a child process
-(`p3dx_web.demo.board.ChildBoard`, as the demo runs it), so only the server shares this
-process's interpreter. On and off take turns, so load drift hits both alike.
+reading in a process of its own. The board is an emulator in a child process
+(`p3dx_web.demo.board.ChildBoard`, as the demo runs it), so only the server (and this bench's
+teleop client, the same off and on) runs in this process's interpreter. On and off take
+turns, so load drift hits both alike.
 """
 
 from __future__ import annotations
@@ -14,19 +15,18 @@ from __future__ import annotations
 import contextlib
 import json
 import random
+import subprocess
+import sys
 import tempfile
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from websockets.sync.client import connect
-
 from .common import Row, percentile
 from .foxglove import _with_client
 from .latency import Rig, _f32, _velocity_is, rig
-from .rig import wait_for
+from .rig import ROOT, wait_for
 
 POLL_HZ = 50.0
 EXCHANGE_MS = 2 * 41 * 10 / 115200 * 1e3
@@ -34,51 +34,26 @@ ODOMETRY_CLIENTS = 10
 
 
 class Drain:
-    """Websocket clients on threads, each reading everything it is sent until closed."""
+    """The scene and odometry clients, in a process of their own (`bench.ws_drain`)."""
 
-    def __init__(self) -> None:
-        self.stop = threading.Event()
-        self.threads: list[threading.Thread] = []
-        self.received = 0
-
-    def add(self, url: str, *, subprotocols: list[str] | None = None,
-            first: bytes | None = None) -> None:
-        socket = connect(url, subprotocols=subprotocols, open_timeout=10,  # type: ignore[arg-type]
-                         max_queue=None)
-        if first is not None:
-            socket.send(first)
-
-        def read() -> None:
-            try:
-                with socket:
-                    while not self.stop.is_set():
-                        try:
-                            socket.recv(timeout=0.2)
-                            self.received += 1
-                        except TimeoutError:
-                            continue
-            except Exception:  # the server closed it (it stops first): nothing more to read
-                return
-
-        thread = threading.Thread(target=read, name="bench-drain", daemon=True)
-        thread.start()
-        self.threads.append(thread)
+    def __init__(self, specs: list[str]) -> None:
+        self.process = subprocess.Popen([sys.executable, "-m", "bench.ws_drain", *specs],
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                        text=True, cwd=ROOT)
+        assert self.process.stdout is not None
+        if self.process.stdout.readline().strip() != "ready":
+            raise RuntimeError("bench: the websocket clients did not connect")
 
     def close(self) -> None:
-        self.stop.set()
-        for thread in self.threads:
-            thread.join(timeout=5)
-
-
-def _camera_message() -> bytes:
-    """A viser client's first camera report (msgpack), as a browser sends it."""
-    import msgspec
-
-    return msgspec.msgpack.encode({
-        "type": "ViewerCameraMessage", "wxyz": (1.0, 0.0, 0.0, 0.0),
-        "position": (-1.1, -1.1, 1.0), "fov": 1.0, "near": 0.01, "far": 100.0,
-        "image_height": 800, "image_width": 900, "look_at": (0.0, 0.0, 0.0),
-        "up_direction": (0.0, 0.0, 1.0)})
+        assert self.process.stdin is not None
+        self.process.stdin.close()
+        try:
+            self.process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+        if self.process.stdout is not None:
+            self.process.stdout.close()
 
 
 @contextlib.contextmanager
@@ -93,7 +68,7 @@ def outputs(on: bool) -> Iterator[Rig]:
                          "record_dir": Path(scratch), "foxglove": True, "foxglove_port": 0,
                          "ros2": True, "ros2_domain_id": DOMAIN}
         subscriber = Subscriber() if on else None
-        drain = Drain()
+        drain: Drain | None = None
         fox = None
         try:
             with rig(POLL_HZ, board_process=True, **overrides) as r:
@@ -105,16 +80,15 @@ def outputs(on: bool) -> Iterator[Rig]:
                     import viser
 
                     viser_url = app.state.viser_url.replace("http", "ws", 1).rstrip("/")
-                    drain.add(viser_url, subprotocols=[f"viser-v{viser.__version__}"],
-                              first=_camera_message())
                     ws = r.url.replace("http", "ws", 1) + "/ws/odometry"
-                    for _ in range(ODOMETRY_CLIENTS):
-                        drain.add(ws)
+                    drain = Drain([f"{viser_url}|viser-v{viser.__version__}",
+                                   *[ws] * ODOMETRY_CLIENTS])
                     fox = _with_client(r, 3600.0)
                     assert app.state.recording is not None
                 yield r
         finally:
-            drain.close()
+            if drain is not None:
+                drain.close()
             if fox is not None:
                 fox.kill()
                 fox.wait()
