@@ -34,6 +34,10 @@ TRUTH_OPACITY = 0.35
 INITIAL_CAMERA_OFFSET = (-1.1, -1.1, 1.0)
 """m from the robot, behind and to its right: about 1.8 m away, so two seconds of driving at
 half speed (0.75 m) spans about half the view instead of a few pixels."""
+STILL_M = 0.0005
+STILL_RAD = 0.001
+"""A pose this close to the one drawn is drawn again: half a millimetre, 0.06°, far below a
+pixel at the scene's usual distance."""
 TRUTH_LABEL = "true pose (demo)"
 LEGEND = ("**Blue robot**: where the odometry says it is (the server's own estimate, from the "
           "wheel ticks).  \n"
@@ -257,7 +261,7 @@ class RobotScene:
     def _update(self, tracked: _TrackedPose, x: float, y: float, theta: float) -> None:
         _check_finite(x, y, theta)
         with self._lock:
-            if tracked.pose != (x, y, theta):  # a robot at rest costs no scene traffic
+            if _moved(tracked.pose, (x, y, theta)):  # a robot at rest costs no scene traffic
                 tracked.pose = (x, y, theta)
                 tracked.frame_dirty = True
             if tracked.trail_view.trail.add(x, y, theta):
@@ -345,6 +349,16 @@ class RobotScene:
     def _tracked(self) -> list[_TrackedPose]:
         tracked = [self.odometry, self.firmware]
         return tracked if self.truth is None else [*tracked, self.truth]
+
+
+def _moved(shown: tuple[float, float, float] | None, pose: tuple[float, float, float]) -> bool:
+    """Whether pose is visibly away from the one shown (STILL_M, STILL_RAD): a robot coasting
+    to rest (the demo's true pose creeps by micrometres) would otherwise send a frame a few
+    times a second, and every message keeps the browser drawing the scene for 250 ms."""
+    if shown is None:
+        return True
+    return (math.hypot(pose[0] - shown[0], pose[1] - shown[1]) >= STILL_M
+            or abs(math.remainder(pose[2] - shown[2], math.tau)) >= STILL_RAD)
 
 
 def _check_finite(x: float, y: float, theta: float) -> None:

@@ -363,3 +363,21 @@ def test_a_new_client_sees_the_parked_robot_its_trail_and_the_camera_on_it_at_on
         camera = next(iter(server.get_clients().values())).camera
         wait_until(lambda: bool(np.allclose(camera.position, (2.45, -2.75, 1.0))),
                    "the camera at the initial offset from the robot")
+
+
+def test_a_robot_creeping_by_micrometres_sends_no_frame(
+    server: viser.ViserServer, clock: VirtualClock,
+) -> None:
+    """A message keeps viser's client drawing for 250 ms: a robot coasting to rest (the demo's
+    true pose creeps) must not send a frame per update."""
+    scene = RobotScene(server, show_truth=True, clock=clock)
+    assert scene.truth is not None
+    scene.update_truth(1.0, 0.0, 0.0)
+    frame = scene.truth.frame
+    for step in range(1, 20):
+        clock.now += 0.25
+        scene.update_truth(1.0 + step * 1e-6, 0.0, step * 1e-6)
+    np.testing.assert_allclose(frame.position, (1.0, 0.0, 0.0))
+    clock.now += 0.25
+    scene.update_truth(1.002, 0.0, 0.0)  # two millimetres: drawn
+    np.testing.assert_allclose(frame.position, (1.002, 0.0, 0.0))
