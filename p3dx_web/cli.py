@@ -176,7 +176,7 @@ def _started_extras(app: Any) -> dict[str, str | None]:
     service = getattr(state, "recording", None)
     recorder = getattr(service, "recorder", None)
     path = getattr(getattr(recorder, "writer", None), "path", None)
-    if recorder is not None and path is None:  # its thread has not opened the file yet
+    if service is not None and recorder is not None and path is None:  # not opened yet
         path = f"{service.directory}{os.sep}"
     return {"foxglove": getattr(state, "foxglove_url", None),
             "recording": str(path) if path is not None else None}

@@ -4,6 +4,7 @@ import { ReconnectingSocket, accessToken, callApi, describeResult } from "./api.
 import { setupConfigForms, updateConfigForms } from "./config.js";
 import { EventLog, HistoryCursor, historyEntry, stateChanges } from "./eventlog.js";
 import { SceneFocusGuard } from "./focus.js";
+import { SceneEmbed } from "./scene.js";
 import { setupBoardPanel, setupPowerCycle } from "./firmware.js";
 import { GamepadInput } from "./gamepad.js";
 import { JoystickInput } from "./joystick.js";
@@ -109,6 +110,9 @@ document.addEventListener("visibilitychange", () => {
 });
 window.addEventListener("pagehide", () => stopDriving());
 
+// The scene: off on request (remembered per browser), not drawn while the tab is hidden.
+const scene = new SceneEmbed($("viser-frame"), $("scene-toggle"), $("scene-off-note"));
+
 // A click or drag in the 3D scene must not take the keyboard (and Space) away from the page.
 new SceneFocusGuard($("viser-frame"), $("focus-sink"), {
   onChange: (sceneHasKeys) => {
@@ -185,6 +189,8 @@ async function engageEmergency() {
   if (state.replay) return; // nothing to stop: a replay drives nothing
   sender.stop();
   state.emergency = true;
+  // until the server's next state says otherwise: keys pressed now must not start the sender
+  state.blocker = { code: "estop_latched", message: "the emergency stop is latched" };
   render();
   const result = await callApi("POST", "/api/emergency", { active: true, ...clientField() });
   if (!result.ok) refused(`E-stop: ${describeResult(result)}`);
@@ -272,7 +278,9 @@ async function pollState() {
     state.emergency = Boolean(body.emergency.active);
     state.emergencySource = body.emergency.source ?? null;
   }
-  if ("blocker" in body) state.blocker = body.blocker;
+  // the teleop socket's state messages are newer than a poll that may have started before
+  // a latch: take the blocker from a poll only while that socket is closed
+  if ("blocker" in body && !state.teleopOpen) state.blocker = body.blocker;
   if (Array.isArray(body.warnings)) state.warnings = body.warnings;
   if (state.link) {
     state.robotConnected = Boolean(state.link.connected);
@@ -436,7 +444,7 @@ async function loadInfo() {
     speedSlider.max = String(limits.max_linear);
     speedSlider.value = String(step * 20);
   }
-  if (state.info.viser_url) $("viser-frame").src = sceneUrl(state.info.viser_url);
+  scene.setUrl(state.info.viser_url ? sceneUrl(state.info.viser_url) : null);
   setupPowerCycle(state.info, showMessage);
   setupBoardPanel(state.info, showMessage);
   const demo = state.info.demo ? " · demo (emulated robot)" : "";

@@ -35,6 +35,7 @@ from p3dx_web.core.events import EventBus
 from p3dx_web.core.settings import Settings
 from p3dx_web.core.types import Twist
 from p3dx_web.link.robot_link import LinkClosed, LinkEvent, RobotLink
+from p3dx_web.link.supervisor import RequestVetoed
 from p3dx_web.odometry.host import HostOdometry
 from p3dx_web.safety import hazards
 from p3dx_web.safety.hazards import Hazard
@@ -185,6 +186,9 @@ class RobotController:
         self.refuse_unless_free()
         now = time.monotonic()
         with self._lock:
+            # again under the lock a re-learn clears the arbiter under: a blocker that came
+            # between the first check and here must not leave the command behind it
+            self.refuse_unless_free()
             self.arbiter.command(source, linear, angular, now)
         return now
 
@@ -241,14 +245,18 @@ class RobotController:
         if board_reset:
             await asyncio.wrap_future(self.link.run_on_link(self.model.board_was_reset,
                                                             relearn=False))
-        hazard = self.model.hazard
-        if hazard is not None and hazard.may_drive:
+        veto = self.model.vetoes(EmergencyEnd())  # the rule the link applies again at send
+        if veto is not None:
             # Emergency_End would restart its motors in Config, at the old setpoint.
-            raise ResetNeeded(f"{hazard.message} Nothing was sent: release from the "
+            raise ResetNeeded(f"{veto} Nothing was sent: release from the "
                               "dashboard, or POST /api/emergency with board_reset: true.")
         self._release_by = source
         self.model.arm_release()
-        return await self.request(EmergencyEnd(), urgent=True)
+        try:
+            return await self.request(EmergencyEnd(), urgent=True)
+        except RequestVetoed as exc:  # the board may drive in Config since it was queued
+            raise ResetNeeded(f"{exc} Nothing was sent: release from the dashboard, or POST "
+                              "/api/emergency with board_reset: true.") from None
 
     def _latched(self, source: str) -> None:
         with self._lock:

@@ -32,7 +32,7 @@ from p3dx_web.core.logs import RepeatLimiter, os_reason
 from p3dx_web.core.types import RobotMode, Twist
 from p3dx_web.link import ports
 from p3dx_web.link.queue import Job, LinkQueue, fail
-from p3dx_web.link.supervisor import Supervisor, send_retrying
+from p3dx_web.link.supervisor import RequestVetoed, Supervisor, send_retrying
 from p3dx_web.link.wire import FramedPort, LinkClosed, LinkError, LinkEvent, LinkStats, LinkTimeout
 from protocol import (
     Request,
@@ -201,7 +201,10 @@ class RobotLink:
                         "(`p3dx-web udev-rule`)", early, self.url)
         self._wire = FramedPort(port, crc=self._crc, timeout=self._timeout, stats=self.stats,
                                 on_event=self._on_unsolicited, tap=self._on_wire)
-        self._wire.preempt = self._queue.urgent_waiting
+        # a poll or a non-zero velocity that drew a UART error is not sent again while urgent
+        # work waits or anything blocks driving (an e-stop latched before it is queued)
+        self._wire.preempt = lambda: (self._queue.urgent_waiting()
+                                      or not self.supervisor.velocity_allowed())
         self._wire.on_answering = self._on_answering
         self.last_error = None
         return True
@@ -279,6 +282,11 @@ class RobotLink:
     def _execute(self, job: Job) -> None:
         """Send job's request (retrying an emergency once), run follow-ups, resolve futures."""
         mode_before = self.supervisor.mode
+        veto = self.supervisor.vetoes(job.request)
+        if veto is not None:
+            log.warning("%s not sent: %s", job.request.type.name, veto)
+            fail(job, RequestVetoed(veto))
+            return
         try:
             answer = send_retrying(job.request, self._transact)
         except BaseException as exc:

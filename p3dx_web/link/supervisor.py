@@ -12,10 +12,15 @@ from collections.abc import Callable
 from typing import Protocol
 
 from p3dx_web.core.types import RobotMode
+from p3dx_web.link.wire import LinkError
 from protocol import EmergencyBegin, Request, Response
 
 Transact = Callable[[Request], Response | None]
 """One request → one answer through the port (None: no answer)."""
+
+
+class RequestVetoed(LinkError):
+    """The layer above refused a queued request at the moment it would have gone out."""
 
 
 class Supervisor(Protocol):
@@ -42,6 +47,11 @@ class Supervisor(Protocol):
 
     def unsolicited(self) -> None:
         """The board sent a frame nobody asked for (fault pin, UART error)."""
+
+    def vetoes(self, request: Request) -> str | None:
+        """Why request must not go out now, decided when it would (None: it may). A
+        request queued from another thread is judged here, against what the link knows."""
+        ...
 
     def velocity_allowed(self) -> bool:
         """Whether a velocity from the slot may go out now."""

@@ -34,9 +34,15 @@ CALL_TIMEOUT = 5.0
 """s a service or parameter set waits for the server's answer (a firmware answer is ~10 ms)."""
 NICENESS = 5
 """Added to the node's nice value: on a busy machine the kernel serves the server's link first."""
-HELD_TWIST: dict[str, Any] = {"linear": 0.0, "angular": 0.0}
-"""The twist of a held pose (no status answer: Config, Emergency, a silent board), as drivers
-publish it; its covariance is left unknown (zeros)."""
+UNKNOWN_VARIANCE = 1e6
+"""(m/s)², (rad/s)²: a twist nobody measured, which a filter must not trust."""
+HELD_TWIST: dict[str, Any] = {
+    "linear": 0.0, "angular": 0.0,
+    "covariance": [UNKNOWN_VARIANCE if i % 7 == 0 else 0.0 for i in range(36)],
+}
+"""The twist of a held pose (no status answer: Config, Emergency, a silent board): zero, as
+drivers publish it, but with a huge variance: the server does not know that the wheels stand
+(a silent board in Run, or one driving in Config after the user button's long press)."""
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
           "error": DiagnosticStatus.ERROR}
 
@@ -152,7 +158,7 @@ class P3dxNode(Node):
         msg.header.stamp.nanosec = int((stamp - int(stamp)) * 1e9)
         msg.header.frame_id = self.frame_id
         msg.child_frame_id = self.child_frame_id
-        pose, twist = message["pose"], message["twist"] or HELD_TWIST  # held: zero twist
+        pose, twist = message["pose"], message["twist"] or HELD_TWIST  # held: zero, unknown
         msg.pose.pose.position.x = float(pose["x"])
         msg.pose.pose.position.y = float(pose["y"])
         q = pose["orientation"]

@@ -106,6 +106,7 @@ class BoardModel:
         self._first = False
         self._zero_after_event = False
         self._emergency_polls = 0
+        self._stop_owed = False
         self._repeats = RepeatLimiter(log)
 
     @property
@@ -170,8 +171,9 @@ class BoardModel:
 
     def arm_release(self) -> int:
         """The next Emergency_End answered releases the latch, unless a newer latch comes."""
-        self._release_of = self.latch.generation
-        return self._release_of
+        with self._lock:
+            self._release_of = self.latch.generation
+            return self._release_of
 
     def board_was_reset(self) -> None:
         """(link thread) The operator says the board was reset."""
@@ -219,6 +221,17 @@ class BoardModel:
     def unsolicited(self) -> None:
         """A UART error stops the motors for one tick only: zero after the next exchange."""
         self._zero_after_event = True
+
+    def vetoes(self, request: Request) -> str | None:
+        """An Emergency_End queued before the board was found able to drive in Config (a
+        probe answered while it waited) would restart its motors there: not sent."""
+        if request.type is MessageType.Emergency_End:
+            hazard = self.hazard
+            if hazard is not None and hazard.may_drive:
+                with self._lock:
+                    self._release_of = None
+                return hazard.message
+        return None
 
     def velocity_allowed(self) -> bool:
         """The link's velocity slot follows the one rule."""
@@ -273,24 +286,28 @@ class BoardModel:
         """The rules on top of the table, after one exchange and its follow-ups (stale: our
         own release, overtaken by a newer latch, which stands)."""
         mode = self.tracker.mode
-        if stale and self.latch.latched and mode is not M.EMERGENCY:
-            self._stop(send)
-        elif self.left_run and mode is M.CONFIG and (released or before is not M.CONFIG):
+        if self.left_run and mode is M.CONFIG and (released or stale or before is not M.CONFIG):
             # Found in Config while it may be driving there: stop it before anything else.
             # An Emergency_End answered NotAvailable proves nothing: a long press out of
             # Emergency into Config answers it just like a reset.
             if not released and before is M.UNKNOWN and not self._first:
                 self.config.reset()  # found in Config after a loss: a reset, or a long press
                 self._changed()
-            self._latch_board(Hazard.MAY_DRIVE_IN_CONFIG if released else
+            self._latch_board(Hazard.MAY_DRIVE_IN_CONFIG if released or stale else
                               Hazard.LEFT_EMERGENCY_INTO_CONFIG if before is M.EMERGENCY else
                               Hazard.FOUND_IN_CONFIG, send)
+        elif stale and self.latch.latched and mode is not M.EMERGENCY:
+            self._stop(send)
         elif self.latch.latched and before is M.EMERGENCY and mode in (M.RUN, M.CONFIG) \
                 and not released:
             self._latch_board(Hazard.LEFT_EMERGENCY_WHILE_LATCHED, send)  # (Run: zeroed)
+        elif self.latch.latched and self._stop_owed and mode in (M.RUN, M.CONFIG):
+            self._stop(send)  # an Emergency_Begin that did not take: again, every exchange
         elif mode is M.EMERGENCY and not self.latch.latched:
             self._latch_board(Hazard.UNREQUESTED_EMERGENCY, None)
         mode = self.tracker.mode
+        if mode is M.EMERGENCY or not self.latch.latched:
+            self._stop_owed = False
         if mode is M.RUN:
             self.left_run = False
             if self.hazard is not None and self.hazard.may_drive:
@@ -350,6 +367,10 @@ class BoardModel:
 
     def _learn(self, request: Request, answer: Response | None) -> None:
         """What one exchange says beyond the mode: setpoint, configuration, hazards, wheels."""
+        if request.type is MessageType.Emergency_Begin:
+            # lost, or a UART error: the board did nothing (NotAvailable: already in Emergency)
+            self._stop_owed = answer is None or answer.result not in (
+                Result.Ok, Result.Error_Command_NotAvailable)
         if isinstance(request, RunSetVelocity):
             if answer is not None and answer.result == Result.Ok:
                 self.setpoint = Setpoint.of(request.linear, request.angular)

@@ -34,6 +34,10 @@ TRUTH_OPACITY = 0.35
 INITIAL_CAMERA_OFFSET = (-1.1, -1.1, 1.0)
 """m from the robot, behind and to its right: about 1.8 m away, so two seconds of driving at
 half speed (0.75 m) spans about half the view instead of a few pixels."""
+STILL_M = 0.0005
+STILL_RAD = 0.001
+"""A pose this close to the one drawn is drawn again: half a millimetre, 0.06°, far below a
+pixel at the scene's usual distance."""
 TRUTH_LABEL = "true pose (demo)"
 LEGEND = ("**Blue robot**: where the odometry says it is (the server's own estimate, from the "
           "wheel ticks).  \n"
@@ -148,8 +152,11 @@ class RobotScene:
         scene.set_up_direction("+z")
         server.initial_camera.position = INITIAL_CAMERA_OFFSET
         server.initial_camera.look_at = (0.0, 0.0, 0.0)
+        # No shadows: each frame would draw the scene again into cascaded shadow maps, which
+        # in software WebGL (no GPU) costs more than the scene itself (viser's own advice).
+        scene.configure_default_lights(cast_shadow=False)
         scene.add_grid("/ground", width=20.0, height=20.0, plane="xy", cell_size=0.25,
-                       section_size=1.0, infinite_grid=True)
+                       section_size=1.0, infinite_grid=True, shadow_opacity=0.0)
         self.odometry = _TrackedPose(
             add_robot_model(server, "/odometry/robot", ODOMETRY_COLOURS),
             TrailView(server, "/odometry/trail", ODOMETRY_TRAIL_COLOUR, trail_factory(),
@@ -169,6 +176,34 @@ class RobotScene:
                 TrailView(server, "/truth/trail", TRUTH_TRAIL_COLOUR, trail_factory(),
                           z=0.003, thickness=0.01))
         self._add_gui()
+        server.on_client_connect(self._on_connect)
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        """A new client (a reload) gets the robot, its trails and the camera at once.
+
+        Robot frames and trail chunks are scene state viser replays to every new client;
+        the camera is not: "Follow robot" moves cameras only when the robot moves, so a new
+        client at rest would look at the origin. It is centred on its first camera report
+        (viser knows a client's camera only from then on).
+        """
+        centred = threading.Event()
+
+        def first_report(_camera: viser.CameraHandle) -> None:
+            if not centred.is_set():
+                centred.set()
+                self._centre(client)
+        client.camera.on_update(first_report)
+
+    def _centre(self, client: viser.ClientHandle) -> None:
+        """Point one client's camera at the robot from the initial offset, if following."""
+        with self._lock:
+            pose = self.odometry.pose
+            if pose is None or not self.follow_checkbox.value:
+                return
+            x, y, _ = pose
+            dx, dy, dz = INITIAL_CAMERA_OFFSET
+            client.camera.position = (x + dx, y + dy, dz)
+            client.camera.look_at = (x, y, 0.0)  # after position: that one shifts look_at too
 
     def _add_gui(self) -> None:
         """View-only controls: nothing here reaches the robot."""
@@ -226,7 +261,7 @@ class RobotScene:
     def _update(self, tracked: _TrackedPose, x: float, y: float, theta: float) -> None:
         _check_finite(x, y, theta)
         with self._lock:
-            if tracked.pose != (x, y, theta):  # a robot at rest costs no scene traffic
+            if _moved(tracked.pose, (x, y, theta)):  # a robot at rest costs no scene traffic
                 tracked.pose = (x, y, theta)
                 tracked.frame_dirty = True
             if tracked.trail_view.trail.add(x, y, theta):
@@ -314,6 +349,16 @@ class RobotScene:
     def _tracked(self) -> list[_TrackedPose]:
         tracked = [self.odometry, self.firmware]
         return tracked if self.truth is None else [*tracked, self.truth]
+
+
+def _moved(shown: tuple[float, float, float] | None, pose: tuple[float, float, float]) -> bool:
+    """Whether pose is visibly away from the one shown (STILL_M, STILL_RAD): a robot coasting
+    to rest (the demo's true pose creeps by micrometres) would otherwise send a frame a few
+    times a second, and every message keeps the browser drawing the scene for 250 ms."""
+    if shown is None:
+        return True
+    return (math.hypot(pose[0] - shown[0], pose[1] - shown[1]) >= STILL_M
+            or abs(math.remainder(pose[2] - shown[2], math.tau)) >= STILL_RAD)
 
 
 def _check_finite(x: float, y: float, theta: float) -> None:

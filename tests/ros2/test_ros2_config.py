@@ -30,6 +30,8 @@ def test_odometry_in_config_is_the_held_pose_at_a_low_rate_with_zero_twist(
     got = [m for m in probe.ask("odometry", n=8)["messages"] if m["x"] == 0.7]
     assert len(got) >= 4
     assert all(m["linear"] == 0.0 and m["y"] == 0.2 for m in got)
+    # zero, but unknown: the server cannot know the wheels stand (variance on the diagonal)
+    assert all(m["twist_covariance"][0] == m["twist_covariance"][35] == 1e6 for m in got)
     assert all((m["frame_id"], m["child_frame_id"]) == ("odom", "base_link") for m in got)
     stamps = [m["stamp"] for m in got]
     assert stamps == sorted(stamps)

@@ -360,3 +360,86 @@ def test_found_in_emergency_at_start_is_latched_and_a_release_into_config_waits(
             expect={"mode": "emergency", "latched": True,
                     "hazard": Hazard.MAY_DRIVE_IN_CONFIG, "blocker": "needs_reset"}),
     ])
+
+
+# ---- found by the third independent review (each failed before its fix) ----
+
+CRC = Response(result=Result.Error_UART_Crc)
+
+
+def test_found_in_config_an_emergency_begin_lost_three_times_goes_again_at_the_next_poll() -> None:
+    play([
+        *DRIVING,
+        Row("link_down"),
+        Row("link_up", then=[(T.Run_SetVelocity, NA), (T.Config_LED, OK),
+                             (T.Emergency_Begin, None), (T.Emergency_Begin, None),
+                             (T.Emergency_Begin, None), (T.Run_SetVelocity, NA),
+                             (T.Config_LED, OK)],
+            expect={"mode": "config", "hazard": Hazard.FOUND_IN_CONFIG, "latched": True}),
+        Row(RunGetStatus(), NA, then=[(T.Emergency_Begin, OK)], expect={"mode": "emergency"}),
+    ])
+
+
+def test_a_long_press_whose_emergency_begins_are_all_lost_is_stopped_at_the_next_poll() -> None:
+    play([
+        *DRIVING,
+        Row(RunGetStatus(), NA, then=[
+            (T.Emergency_Begin, None), (T.Emergency_Begin, None), (T.Emergency_Begin, None),
+            (T.Run_SetVelocity, NA), (T.Config_LED, OK), (T.Emergency_Begin, None),
+            (T.Emergency_Begin, None), (T.Emergency_Begin, None), (T.Run_SetVelocity, NA),
+            (T.Config_LED, OK)],
+            expect={"mode": "config", "latched": True}),
+        Row(RunGetStatus(), NA, then=[(T.Emergency_Begin, OK)], expect={"mode": "emergency"}),
+    ])
+
+
+def test_found_in_config_an_emergency_begin_that_drew_a_uart_error_goes_again() -> None:
+    play([
+        *DRIVING,
+        Row("link_down"),
+        Row("link_up", then=[(T.Run_SetVelocity, NA), (T.Config_LED, OK),
+                             (T.Emergency_Begin, CRC)],
+            expect={"mode": "config", "hazard": Hazard.FOUND_IN_CONFIG, "latched": True}),
+        Row(RunGetStatus(), NA, then=[(T.Emergency_Begin, OK)], expect={"mode": "emergency"}),
+    ])
+
+
+def test_an_estop_in_config_whose_emergency_begin_drew_a_uart_error_is_sent_again() -> None:
+    play([
+        *START_IN_CONFIG,
+        Row("latch:api"),
+        Row(EmergencyBegin(), CRC, then=[(T.Emergency_Begin, OK)],
+            expect={"mode": "emergency", "latched": True}),
+    ])
+
+
+def test_a_release_overtaken_by_a_new_latch_into_config_still_counts_as_may_drive() -> None:
+    model, _ = play([
+        *DRIVING,
+        Row(RunGetStatus(), NA, then=[(T.Emergency_Begin, NA)],
+            expect={"mode": "emergency", "hazard": Hazard.LEFT_RUN}),
+        Row("arm_release"),
+        Row("latch:api"),
+        Row(EmergencyEnd(), OK, then=[(T.Run_SetVelocity, NA), (T.Config_LED, OK),
+                                      (T.Emergency_Begin, OK)],
+            expect={"mode": "emergency", "latched": True}),
+    ])
+    assert model.hazard is not None and model.hazard.may_drive
+    assert model.vetoes(EmergencyEnd()) is not None  # the next release needs board_reset
+
+
+def test_an_emergency_end_queued_before_the_board_was_found_in_config_is_vetoed() -> None:
+    """The release was checked on the loop; a Config probe answered while it waited."""
+    model, _ = play([
+        *DRIVING,
+        Row(RunGetStatus(), NA, then=[(T.Emergency_Begin, NA)],
+            expect={"mode": "emergency", "hazard": Hazard.LEFT_RUN}),
+    ])
+    assert model.vetoes(EmergencyEnd()) is None  # checked on the loop: may go
+    model.arm_release()
+    play_more = Row(model.probe_led, OK, then=[(T.Emergency_Begin, OK)],
+                    expect={"mode": "emergency", "latched": True})
+    model.after(play_more.sent, play_more.answered,  # type: ignore[arg-type]
+                lambda request: OK if request.type is T.Emergency_Begin else None)
+    assert model.hazard is not None and model.hazard.may_drive
+    assert model.vetoes(EmergencyEnd()) is not None  # judged again when it would go out

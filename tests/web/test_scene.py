@@ -277,8 +277,17 @@ def test_a_websocket_client_is_served_the_scene(
     with urllib.request.urlopen(f"http://127.0.0.1:{server.get_port()}/") as page:
         assert page.status == 200 and b"<html" in page.read().lower()
     with viser_client(server) as ws:
-        body = receive_until(ws, lambda m: m.get("name") == "/odometry/robot/body",
-                             "the robot body")
+        seen: dict[str, dict[str, Any]] = {}
+
+        def lights_and_body(message: dict[str, Any]) -> bool:
+            if message.get("type") == "EnableLightsMessage":
+                seen["lights"] = message
+            if message.get("name") == "/odometry/robot/body":
+                seen["body"] = message
+            return len(seen) == 2
+        receive_until(ws, lights_and_body, "the lights' configuration and the robot body")
+        assert seen["lights"]["cast_shadow"] is False  # no shadow passes in software WebGL
+        body = seen["body"]
         assert body["type"] == "BoxMessage"
         assert tuple(body["props"]["dimensions"]) == pytest.approx(BODY_SIZE)
         scene.update_pose(0.7, 0.1, 0.0)
@@ -303,6 +312,10 @@ def test_gui_clear_button_and_follow_checkbox_over_the_websocket(
         wait_until(lambda: len(server.get_clients()) == 1, "the client to be registered")
         camera = next(iter(server.get_clients().values())).camera
         wait_until(lambda: camera._state.update_timestamp != 0.0, "the client's camera")
+        last = 19 * 0.05  # a new client is centred on the robot at rest at once (issue 26)
+        wait_until(lambda: bool(np.allclose(camera.look_at, (last, 0.0, 0.0))), "camera on robot")
+        camera.position = (-2.0, -2.0, 2.0)  # the user moves it away, as first reported
+        camera.look_at = (0.0, 0.0, 0.0)
 
         send(ws, "GuiUpdateMessage", uuid=gui_uuid(scene.clear_button), updates={"value": True})
         wait_until(lambda: scene.trail.point_count == 0, "the Clear trail button")
@@ -313,10 +326,58 @@ def test_gui_clear_button_and_follow_checkbox_over_the_websocket(
         wait_until(lambda: not scene.follow_robot, "Follow robot unticked")
         send(ws, "GuiUpdateMessage", uuid=gui_uuid(scene.follow_checkbox), updates={"value": True})
         wait_until(lambda: scene.follow_robot, "the Follow robot checkbox")
-        last = 19 * 0.05  # ticking the box centres the camera on the robot at rest at once
+        # ticking the box centres the camera on the robot at rest at once
         wait_until(lambda: bool(np.allclose(camera.look_at, (last, 0.0, 0.0))), "camera on robot")
         np.testing.assert_allclose(camera.position, (last - 2.0, -2.0, 2.0))
         scene.update_pose(3.0, 1.0, 0.0)
         scene.flush()
         np.testing.assert_allclose(camera.look_at, (3.0, 1.0, 0.0))
         np.testing.assert_allclose(camera.position, (1.0, -1.0, 2.0))  # same offset as before
+
+
+def test_a_new_client_sees_the_parked_robot_its_trail_and_the_camera_on_it_at_once(
+    server: viser.ViserServer, clock: VirtualClock,
+) -> None:
+    """Issue 26 item 4: after a reload the robot at rest was off-screen until it moved."""
+    scene = RobotScene(server, show_truth=False, clock=clock)
+    drive_line(scene, clock, 0.0, 20)
+    scene.update_pose(3.55, -1.65, 0.5)
+    scene.flush()  # parked there: nothing more will be sent
+    with viser_client(server) as ws:
+        seen: dict[str, Any] = {}
+
+        def robot_and_trail(message: dict[str, Any]) -> bool:
+            name = str(message.get("name"))
+            if message.get("type") == "SetPositionMessage" and name == "/odometry/robot":
+                seen["robot"] = tuple(message["position"])
+            if "/odometry/trail/chunk_" in name:
+                seen["trail"] = True
+            return seen.get("robot") == pytest.approx((3.55, -1.65, 0.0)) and "trail" in seen
+        receive_until(ws, robot_and_trail, "the parked robot and its trail")
+        send(ws, "ViewerCameraMessage", wxyz=(1.0, 0.0, 0.0, 0.0), position=(-1.1, -1.1, 1.0),
+             fov=1.0, near=0.01, far=100.0, image_height=480, image_width=640,
+             look_at=(0.0, 0.0, 0.0), up_direction=(0.0, 0.0, 1.0))
+        looked = receive_until(ws, lambda m: m.get("type") == "SetCameraLookAtMessage",
+                               "the camera on the robot")
+        assert tuple(looked["look_at"]) == pytest.approx((3.55, -1.65, 0.0))
+        camera = next(iter(server.get_clients().values())).camera
+        wait_until(lambda: bool(np.allclose(camera.position, (2.45, -2.75, 1.0))),
+                   "the camera at the initial offset from the robot")
+
+
+def test_a_robot_creeping_by_micrometres_sends_no_frame(
+    server: viser.ViserServer, clock: VirtualClock,
+) -> None:
+    """A message keeps viser's client drawing for 250 ms: a robot coasting to rest (the demo's
+    true pose creeps) must not send a frame per update."""
+    scene = RobotScene(server, show_truth=True, clock=clock)
+    assert scene.truth is not None
+    scene.update_truth(1.0, 0.0, 0.0)
+    frame = scene.truth.frame
+    for step in range(1, 20):
+        clock.now += 0.25
+        scene.update_truth(1.0 + step * 1e-6, 0.0, step * 1e-6)
+    np.testing.assert_allclose(frame.position, (1.0, 0.0, 0.0))
+    clock.now += 0.25
+    scene.update_truth(1.002, 0.0, 0.0)  # two millimetres: drawn
+    np.testing.assert_allclose(frame.position, (1.002, 0.0, 0.0))
