@@ -16,20 +16,19 @@ uniform, so E[p_{k−1}] = r(s_{k−1}) · T_c/2 (r: tick rate) and a plain sum 
 T_c / (2 T) = poll rate ÷ (2 × control rate). The reckoner subtracts p̂ = r̂ · T_c/2, r̂ the
 mean of interval k−1's corrected rate and interval k's rate R_k / (T_k + T_c/2) (which
 solves R_k = r·T_k + r·T_c/2 at a constant rate): first-order exact under steady
-acceleration. T_k is the arrival stamps' interval, not `delta_millis`: the board's HAL clock
+acceleration. T_k is `delta_millis` corrected for the board's stalls (below): its HAL clock
 stops while it answers (firmware.md, item 16), its control timer does not. After a gap or a
 link-up only interval k's rate is used. What is left is the phase noise, zero-mean,
 r·T_c/√12 ticks per answer.
 
 **Time base.** The board's `delta_millis` comes up short while a host talks: its HAL clock
 stops for each answer (firmware.md, item 16: about 2.57 ms per answer, 13 % of a 50 Hz
-poll's interval), so ticks over `delta_millis` read about 15 % high. An interval's time is
-the arrival stamps' interval instead: the counters are read a fixed time before the
-answer's last byte, so the stamps are unbiased and carry only the host's own jitter. The
-velocities, the twist covariance and the repeated-count correction use it. Where the
-stamps do not span this answer's ticks (after a lost answer) the time is `delta_millis`
-plus the running mean of what it missed over the contiguous intervals (stamps −
-`delta_millis`).
+poll's interval), so ticks over `delta_millis` read about 15 % high. The arrival stamps
+are unbiased (the counters are read a fixed time before the answer's last byte) but carry
+the host's scheduling jitter, several ms on a busy machine. So an interval's time is
+`delta_millis` plus the running mean of what it misses over the contiguous intervals
+(stamps − `delta_millis`): the stalls' mean without the host's jitter. The velocities, the
+twist covariance and the repeated-count correction use it, after a lost answer too.
 
 **Lost answers.** A status exchange whose answer never arrived still restarted the board's
 counters, so its ticks are gone. The next answer's ticks cover only its own `delta_millis`;
@@ -254,14 +253,16 @@ class DeadReckoner:
                 ms += 65536 * round((since * 1000.0 - ms) / 65536.0)
             hal = ms / 1000.0
             if since > 0.0 and not lost:
-                # the stamps time the interval: the board's HAL clock stops while it answers
-                # (its delta_millis lose about 2.6 ms per exchange), the control timer does not
-                period = since
+                # the board's HAL clock stops while it answers (its delta_millis lose about
+                # 2.6 ms per exchange), the control timer does not: the stamps measure what
+                # delta_millis misses, and its running mean is put back. Not the stamps
+                # themselves: they carry the host's scheduling jitter (several ms on a busy
+                # machine, where a 20 ms interval's twist then swings by half)
                 lag = since - hal
                 self._hal_lag = (lag if self._hal_lag is None
                                  else self._hal_lag + HAL_LAG_SMOOTHING * (lag - self._hal_lag))
-            else:  # the ticks cover only delta_millis: put back what the stalls take from it
-                period = hal + max(0.0, self._hal_lag or 0.0)
+            # the ticks cover delta_millis plus what the stalls took from it
+            period = hal + max(0.0, self._hal_lag or 0.0)
             clock = period
             if half > 0.0:
                 rate_left, rate_right = raw_left / (clock + half), raw_right / (clock + half)

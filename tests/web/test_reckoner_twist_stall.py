@@ -46,9 +46,12 @@ def exchange(emulator: Emulator, request: bytes) -> Response:
     return answer
 
 
-def drive(rate: float, *, lose_every: int = 0, seconds: float = 10.0) -> Drive:
+def drive(rate: float, *, lose_every: int = 0, seconds: float = 10.0,
+          host_delay: float = 0.0) -> Drive:
     """Poll the driving emulator at about rate Hz (±1 ms jitter); with lose_every, every
-    lose_every-th answer is exchanged (the board stalls for it) but never reaches the host."""
+    lose_every-th answer is exchanged (the board stalls for it) but never reaches the host;
+    host_delay: up to that many seconds (uniform) between an answer and its stamp, as a busy
+    host's scheduler adds."""
     emulator = Emulator(EmulatorConfig(watchdog_ms=600_000))
     profile = load_profile()
     for message in (profile.robot, profile.pid, profile.led, ModeChangeRun(),
@@ -71,7 +74,7 @@ def drive(rate: float, *, lose_every: int = 0, seconds: float = 10.0) -> Drive:
             lost, previous = lost + 1, read
             continue
         before = reckoner.wheel_ticks
-        reckoner.feed(answer, emulator.now, lost=lost)
+        reckoner.feed(answer, emulator.now + rng.uniform(0.0, host_delay), lost=lost)
         if previous is not None and count > rate:
             if lost:
                 result.after_gap.append(len(result.truth))
@@ -97,17 +100,29 @@ def mean_error(estimate: list[float], truth: list[float]) -> float:
 @pytest.mark.parametrize("rate", [20.0, 50.0, 100.0])
 def test_the_twist_is_true_while_the_board_stalls(rate: float) -> None:
     """Ticks over `delta_millis` read high by the milliseconds each answer's stall takes
-    (about 5, 15 and 35 % at 20, 50 and 100 Hz); the twist, timed by the arrival stamps,
-    matches the physics in the mean. Left in it: the repeated-count correction's phase
-    noise and the ticks' quantisation, averaged over hundreds of answers."""
+    (about 5, 15 and 35 % at 20, 50 and 100 Hz); the twist, timed by `delta_millis` plus the
+    running mean of what the stamps say it misses, matches the physics in the mean (to 0.5 %:
+    the board's whole milliseconds leave up to +0.3 % at 100 Hz). Left in it: the
+    repeated-count correction's phase noise and the ticks' quantisation."""
     run = drive(rate)
     lost_ms = rate * HAL_LOSS_S
     old = mean_error(run.old, run.truth)
     assert old == pytest.approx(lost_ms / (1.0 - lost_ms), rel=0.1)
-    assert abs(mean_error(run.twist, run.truth)) < 0.003
+    assert abs(mean_error(run.twist, run.truth)) < 0.005
     pairs = zip(run.twist, run.truth, strict=True)
     spread = statistics.fmean((twist - truth) ** 2 for twist, truth in pairs) ** 0.5
     assert spread < 0.05 * statistics.fmean(run.truth)  # each answer's, not only the mean
+
+
+def test_a_busy_hosts_stamp_jitter_does_not_reach_each_answers_twist() -> None:
+    """Up to 5 ms between an answer and its stamp (a loaded 2-core machine): timed by the
+    stamps alone each 20 ms interval's twist would swing by a quarter; the running mean of
+    the stalls keeps each answer's within 5 % and the mean within 0.5 %."""
+    run = drive(50.0, host_delay=5e-3)
+    assert abs(mean_error(run.twist, run.truth)) < 0.005
+    pairs = zip(run.twist, run.truth, strict=True)
+    spread = statistics.fmean((twist - truth) ** 2 for twist, truth in pairs) ** 0.5
+    assert spread < 0.05 * statistics.fmean(run.truth)
 
 
 def test_the_old_time_base_was_fifteen_percent_high_at_fifty_hertz() -> None:
