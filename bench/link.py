@@ -18,6 +18,7 @@ from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.core.settings import Settings
 from p3dx_web.link.robot_link import LinkTimeout, RobotLink
 from p3dx_web.safety.mode import RobotMode
+from p3dx_web.safety.model import BoardModel
 from protocol import FRAME_SIZE, ModeChangeRun, RunGetStatus, encode
 
 from .common import Row
@@ -56,7 +57,7 @@ def bare_loop_rate(url: str, seconds: float) -> float:
 
 def _running_link(url: str, poll_hz: float) -> RobotLink:
     """A started RobotLink with the board in Run."""
-    link = RobotLink(url, poll_hz=poll_hz)
+    link = RobotLink(url, BoardModel([]), poll_hz=poll_hz)
     link.start()
     wait_for(lambda: link.ready, what="link up")
     for _ in range(3):  # a loaded machine may miss the 50 ms transaction timeout once

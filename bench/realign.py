@@ -18,6 +18,7 @@ from emulator import Emulator, EmulatorConfig
 from emulator.transport import EmulatorHandle, serve_pty
 from p3dx_web.link.robot_link import RobotLink
 from p3dx_web.safety.mode import RobotMode
+from p3dx_web.safety.model import BoardModel
 from protocol import (
     EmergencyBegin,
     EmergencyEnd,
@@ -84,7 +85,7 @@ class Watch:
 
 
 def _link(handle: EmulatorHandle) -> tuple[RobotLink, Watch]:
-    link = RobotLink(handle.url, poll_hz=50.0, baudrate=BAUD)
+    link = RobotLink(handle.url, BoardModel([]), poll_hz=50.0, baudrate=BAUD)
     watch = Watch()
     link.observer = watch
     link.start()
@@ -124,8 +125,12 @@ def estop_delay(link: RobotLink, watch: Watch, handle: EmulatorHandle, *,
     asked: list[float] = []
     done: list[Future[Response]] = []
 
-    def ask() -> None:
+    model = link.supervisor
+    assert isinstance(model, BoardModel)
+
+    def ask() -> None:  # as the controller does: the latch first, then the frame
         asked.append(time.monotonic())
+        model.latch_by("bench")
         done.append(link.submit(EmergencyBegin(), urgent=True))
 
     if at_crc_error:
@@ -139,6 +144,7 @@ def estop_delay(link: RobotLink, watch: Watch, handle: EmulatorHandle, *,
     end = time.monotonic()
     if answer.result != Result.Ok:
         raise RuntimeError(f"bench: the e-stop drew {answer.result!r}")
+    model.arm_release()
     link.submit(EmergencyEnd(), urgent=True).result(timeout=5.0)
     link.submit(RunSetVelocity(0.0, 0.0), urgent=True).result(timeout=5.0)
     return end - asked[0]

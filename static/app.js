@@ -278,9 +278,7 @@ async function pollState() {
     state.emergency = Boolean(body.emergency.active);
     state.emergencySource = body.emergency.source ?? null;
   }
-  // the teleop socket's state messages are newer than a poll that may have started before
-  // a latch: take the blocker from a poll only while that socket is closed
-  if ("blocker" in body && !state.teleopOpen) state.blocker = body.blocker;
+  if ("blocker" in body) state.blocker = body.blocker;
   if (Array.isArray(body.warnings)) state.warnings = body.warnings;
   if (state.link) {
     state.robotConnected = Boolean(state.link.connected);

@@ -79,7 +79,9 @@ class Ros2Bridge:
             sys.executable, "-m", "p3dx_web.ros2.node", *(["--ros-args", *args] if args else []),
             stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
             env=node_environment(os.environ, self.settings.ros2_domain_id),
-            process_group=0,  # the terminal's Ctrl-C is the server's: it stops the node itself
+            # its own session and process group: the terminal's Ctrl-C is the server's, which
+            # stops the node itself (not process_group=0: uvloop, uvicorn's loop, refuses it)
+            start_new_session=True,
         )
         self._write({"t": "hello", "config": self._config()})
         self._tasks = [asyncio.create_task(self._read(), name="p3dx-ros2-read"),
