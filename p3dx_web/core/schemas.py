@@ -72,7 +72,7 @@ def _led_hysteresis(value: float) -> float:
 
 
 LedVoltage = Annotated[float, Field(allow_inf_nan=False,
-                                    json_schema_extra={"exclusiveMinimum": 0.0,
+                                    json_schema_extra={"minimum": F32_MIN_POSITIVE,
                                                        "maximum": F32_MAX},
                                     description="V, above 0 (as a float32): the firmware stores"
                                                 " 0 or less but then cannot enter Run until reset"),

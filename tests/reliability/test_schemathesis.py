@@ -29,6 +29,9 @@ RUNTIME_LIMITS = {"/api/velocity", "/api/motion"}
 are settings (0.75, 2.0 by default) refused with 422, so a schema-valid velocity (or a motion's
 `max_linear`/`max_angular`, or a path over 100 m long) beyond them is rightly refused:
 positive-data acceptance is not checked there (everything else is)."""
+CROSS_FIELD = {"/api/config/led"}
+"""Rules between fields JSON Schema cannot say (the LED's red threshold below its orange one,
+refused with a 422 naming both): positive-data acceptance is not checked there either."""
 UNPARSABLE_BODY = 400
 """FastAPI answers a body that is not JSON at all with 400, which the routes do not document;
 for schema-invalid cases the status is checked here instead (a 4xx the API uses, never 5xx)."""
@@ -38,7 +41,8 @@ def check_operation(operation: Any, base_url: str, mode: GenerationMode) -> int:
     """Run the generated cases of one operation; return how many were sent."""
     sent = []
 
-    excluded = [positive_data_acceptance] if operation.path in RUNTIME_LIMITS else []
+    excluded = ([positive_data_acceptance] if operation.path in RUNTIME_LIMITS | CROSS_FIELD
+                else [])
     if mode is GenerationMode.NEGATIVE:
         excluded.append(status_code_conformance)  # see UNPARSABLE_BODY
 
