@@ -111,6 +111,8 @@ def _value_problem(exc: ValidationError) -> str:
         return f"{where}: must be {bounds[error['type']]} {bound:g}{why}"
     if error["type"].startswith("int_"):
         return f"{where}: must be a whole number{why}"
+    if error["type"].startswith("led_"):  # the schema's own words already say the unit
+        why = ""
     return f"{where}: {str(error['msg']).removeprefix('Value error, ')}{why}"
 
 

@@ -72,7 +72,7 @@ def test_an_unknown_flag_is_refused() -> None:
     (DEMO_PROFILE_PATH.read_text().replace("= 38300", "= 1.5"),
      "[robot] ticks_per_revolution_left = 1.5: must be a whole number (encoder counts"),
     (DEMO_PROFILE_PATH.read_text().replace("voltage_red = 11.5", "voltage_red = 0.0"),
-     "[led] voltage_red = 0.0: must be above 0 (V)"),
+     "[led] voltage_red = 0.0: must be above 0 V (the board cannot enter Run with 0 V or less)"),
     (DEMO_PROFILE_PATH.read_text().replace("[pid.cross]", "[pid.crosss]"),
      "no [pid.cross] table"),
 ])
