@@ -55,11 +55,13 @@ class Run:
         except OSError:
             return ""
 
-    def open_files(self) -> list[str]:
+    def open_files(self, *, above_stdio: bool = False) -> list[str]:
         fds = Path("/proc") / str(self.process.pid) / "fd"
         found = []
         try:
             for fd in fds.iterdir():
+                if above_stdio and int(fd.name) <= 2:
+                    continue  # a terminal the test itself runs in is not the board's pty
                 try:
                     found.append(os.readlink(fd))
                 except OSError:
@@ -78,7 +80,9 @@ class Run:
 
 MOMENTS: dict[str, Callable[[Run], bool]] = {
     "importing the server": lambda run: "pydantic_core" in run.proc("maps"),
-    "the emulator's pty is open": lambda run: "/dev/ptmx" in run.open_files(),
+    # the demo's board runs in a child process: the server opens its pty like a serial port
+    "the board's pty is open": lambda run: any(
+        path.startswith("/dev/pts/") for path in run.open_files(above_stdio=True)),
     "the link is up": lambda run: any("link up" in line for line in run.err),
     "the ready line is out": lambda run: any("dashboard at" in line for line in run.out),
 }
