@@ -285,8 +285,10 @@ def test_foxglove_input_cancels_a_motion_that_then_stays_stopped(board: Emulator
 
 def test_one_foxglove_client_drives_at_a_time(board: EmulatorHandle) -> None:
     """A second Teleop panel is refused while the first drives, and its leaving does not cut
-    the first one's drive; once the first stops, the second may drive."""
-    with fox_server(board, foxglove_control=True) as (client, url):
+    the first one's drive; once the first stops, the second may drive. (A 5 s command
+    timeout: on a loaded machine the first one's Twists may come 0.5 s apart, and its seat
+    would then lapse by design.)"""
+    with fox_server(board, foxglove_control=True, command_timeout=5.0) as (client, url):
         to_run(client)
         first, second = FoxClient.open(url), FoxClient.open(url)
         try:

@@ -35,11 +35,13 @@ def setpoint(board: EmulatorHandle) -> float:
         return board.emulator.setpoints[0]
 
 
-def next_event(socket: Any, kind: str) -> dict[str, Any]:
-    while True:
+def next_event(socket: Any, kind: str, limit: int = 2000) -> dict[str, Any]:
+    """The next event of kind on the teleop socket (state and history messages skipped)."""
+    for _ in range(limit):
         message = socket.receive_json()
         if message.get("type") == "event" and message.get("kind") == kind:
             return dict(message)
+    raise AssertionError(f"no {kind} event in {limit} messages")
 
 
 def test_a_watchdog_emergency_after_a_link_cut_is_latched_by_the_server(
@@ -95,8 +97,12 @@ def test_the_wheels_that_do_not_follow_are_said_in_state_event_and_answer(
         assert client.post("/api/velocity", json={"linear": 0.3, "angular": 0}).status_code == 200
         wait_for(lambda: client.get("/api/state").json()["board"]["wheels_follow"] is True,
                  what="the wheels following")
+        # the firmware ignores a press within 200 ms (its HAL clock) of reset
+        wait_for(lambda: board.emulator.hal_ms > 250, what="the board's clock past the debounce")
         with board.lock:
             board.emulator.press_motors_button()
+        wait_for(lambda: not any(m.enabled for m in board.emulator.hardware.motors),
+                 what="the motors switched off by the button")
         deadline = time.monotonic() + 10.0
         answer: dict[str, Any] = {}
         while time.monotonic() < deadline:  # the command is renewed, as a client would
@@ -104,6 +110,7 @@ def test_the_wheels_that_do_not_follow_are_said_in_state_event_and_answer(
             if answer.get("warning") == WHEELS_DO_NOT_FOLLOW:
                 break
             time.sleep(0.05)
+        assert answer.get("warning") == WHEELS_DO_NOT_FOLLOW, answer
         event = next_event(teleop, "wheels_do_not_follow")
         state = client.get("/api/state").json()
     assert answer["warning"] == WHEELS_DO_NOT_FOLLOW and answer["driving"] is False
