@@ -92,6 +92,8 @@ def outputs(on: bool) -> Iterator[Rig]:
             if fox is not None:
                 fox.kill()
                 fox.wait()
+                if fox.stdout is not None:
+                    fox.stdout.close()
             if subscriber is not None:
                 subscriber.close()
 

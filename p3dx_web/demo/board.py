@@ -172,7 +172,10 @@ class ChildBoard:
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait(timeout=STOP_TIMEOUT)
-        if process.stdout is not None and not getattr(self, "_reader", None):
+        reader = getattr(self, "_reader", None)
+        if reader is not None and reader is not threading.current_thread():
+            reader.join(timeout=STOP_TIMEOUT)  # it ends at the child's end of output
+        if process.stdout is not None and (reader is None or not reader.is_alive()):
             process.stdout.close()
 
 
