@@ -154,6 +154,16 @@ def answer(frame: bytes) -> Response:
     return response
 
 
+def recv_frame(client: socket.socket) -> bytes:
+    """Exactly one 41-byte frame from a socket."""
+    got = b""
+    while len(got) < FRAME_SIZE:
+        chunk = client.recv(FRAME_SIZE - len(got))
+        assert chunk, "connection closed"
+        got += chunk
+    return got
+
+
 def raw_frame(type_id: int, body: bytes = bytes(36), crc: int | None = None) -> bytes:
     """A 41-byte frame of any type byte, with a correct CRC unless crc is given."""
     unsigned = bytes((type_id, 0, 0, 0, 0)) + body

@@ -27,7 +27,7 @@ from protocol import (
     encode,
 )
 
-from .conftest import answer
+from .conftest import answer, recv_frame
 
 STARTUP_S = 20.0
 """Generous: the process imports numpy on a loaded machine."""
@@ -123,16 +123,6 @@ def test_flags_and_profile_set_the_physical_robot(tmp_path: Path) -> None:
 
 def test_the_console_script_is_installed() -> None:
     assert shutil.which("p3dx-emulator", path=str(Path(sys.executable).parent))
-
-
-def recv_frame(client: socket.socket) -> bytes:
-    """Exactly one frame from the socket."""
-    got = b""
-    while len(got) < FRAME_SIZE:
-        chunk = client.recv(FRAME_SIZE - len(got))
-        assert chunk, "connection closed"
-        got += chunk
-    return got
 
 
 def tcp_port(running: Running) -> int:

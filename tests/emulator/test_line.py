@@ -26,7 +26,7 @@ from protocol import (
     encode,
 )
 
-from .conftest import answer, exchange, feed_paced, send
+from .conftest import answer, exchange, feed_paced, recv_frame, send
 
 FRAME_S = FRAME_SIZE * 10 / 115200
 """One frame on the line at 115200 baud: 3.559 ms."""
@@ -267,16 +267,6 @@ def test_over_tcp_two_frames_back_to_back_then_the_next_is_answered() -> None:
         with handle.lock:
             assert handle.emulator.pending_bytes == 0
             assert handle.emulator.setpoints[0] == pytest.approx(0.2)
-
-
-def recv_frame(client: socket.socket) -> bytes:
-    """Exactly one 41-byte frame from a socket."""
-    got = b""
-    while len(got) < FRAME_SIZE:
-        chunk = client.recv(FRAME_SIZE - len(got))
-        assert chunk, "connection closed"
-        got += chunk
-    return got
 
 
 def test_the_unpaced_transport_answers_instantly_and_never_overruns() -> None:
