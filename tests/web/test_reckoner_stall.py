@@ -11,6 +11,7 @@ import random
 import pytest
 
 from emulator import Emulator, EmulatorConfig, load_profile
+from emulator.robot_profile import Profile
 from p3dx_web.odometry.reckoner import CONTROL_HZ, DeadReckoner, Geometry
 from protocol import (
     ModeChangeRun,
@@ -29,15 +30,21 @@ def exchange(emulator: Emulator, request: bytes) -> Response:
     return answer
 
 
-def distance_error(rate: float, *, corrected: bool, seconds: float = 10.0) -> float:
-    """Relative error of the reckoner's distance over a straight drive at 0.3 m/s, polled at
-    about rate Hz (±1 ms jitter), each answer stamped when its last byte is out."""
+def driving_straight(linear: float = 0.3) -> tuple[Emulator, Profile]:
+    """The demo profile's emulated board in Run, driving straight at linear m/s for 1 s."""
     emulator = Emulator(EmulatorConfig(watchdog_ms=600_000))
     profile = load_profile()
     for message in (profile.robot, profile.pid, profile.led, ModeChangeRun(),
-                    RunSetVelocity(0.3, 0.0)):
+                    RunSetVelocity(linear, 0.0)):
         exchange(emulator, encode(message))
     emulator.advance(1.0)
+    return emulator, profile
+
+
+def distance_error(rate: float, *, corrected: bool, seconds: float = 10.0) -> float:
+    """Relative error of the reckoner's distance over a straight drive at 0.3 m/s, polled at
+    about rate Hz (±1 ms jitter), each answer stamped when its last byte is out."""
+    emulator, profile = driving_straight()
     reckoner = DeadReckoner(Geometry.of(profile.robot), repeated_counts=corrected)
     rng = random.Random(int(rate))
     due, start = emulator.now, None

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import pytest
 
-from emulator import Emulator, EmulatorConfig, load_profile
 from p3dx_web.odometry.reckoner import DeadReckoner, Geometry
-from protocol import ModeChangeRun, Response, RunGetStatus, RunSetVelocity, decode, encode
+from protocol import RunGetStatus, encode
+from tests.web.test_reckoner_stall import driving_straight, exchange
 
 HAL_LOSS_S = 2.57e-3
 """What the board's HAL clock loses per answer (docs/firmware.md, item 16)."""
@@ -39,25 +39,13 @@ class Drive:
     """m: (reckoner, truth) over the whole drive."""
 
 
-def exchange(emulator: Emulator, request: bytes) -> Response:
-    """One request, its whole answer (the host waits for it, as the server does)."""
-    answer = decode(emulator.feed(request) + emulator.settle())
-    assert isinstance(answer, Response)
-    return answer
-
-
 def drive(rate: float, *, lose_every: int = 0, seconds: float = 10.0,
           host_delay: float = 0.0) -> Drive:
     """Poll the driving emulator at about rate Hz (±1 ms jitter); with lose_every, every
     lose_every-th answer is exchanged (the board stalls for it) but never reaches the host;
     host_delay: up to that many seconds (uniform) between an answer and its stamp, as a busy
     host's scheduler adds."""
-    emulator = Emulator(EmulatorConfig(watchdog_ms=600_000))
-    profile = load_profile()
-    for message in (profile.robot, profile.pid, profile.led, ModeChangeRun(),
-                    RunSetVelocity(0.3, 0.0)):
-        exchange(emulator, encode(message))
-    emulator.advance(1.0)
+    emulator, profile = driving_straight()
     geometry = Geometry.of(profile.robot)
     reckoner = DeadReckoner(geometry)
     per_tick = (geometry.circumference_left / geometry.ticks_per_revolution_left,
