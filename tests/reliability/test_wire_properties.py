@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from serial.urlhandler.protocol_loop import Serial as LoopSerial
 
 from p3dx_web.link.wire import FramedPort, LinkStats
-from protocol import MessageType, Response, Result, RunGetStatus, crc_ok, encode
+from protocol import MessageType, Response, Result, RunGetStatus, RunSetVelocity, crc_ok, encode
 from tests.protocol.protocol_strategies import responses
 
 PROPERTY = settings(deadline=None, max_examples=150)
@@ -87,3 +87,44 @@ def test_unsolicited_frames_ahead_of_the_answer_are_events_and_the_answer_is_fou
     answer, events, _ = transact([reply], timeout=2.0)
     assert [encode(e) for e in events] == [encode(m) for m in before]
     assert answer is not None and encode(answer) == encode(real)
+
+
+# ---- the UART-error resend and a latch (third review, finding 4) ----
+
+
+class CountingLine(ScriptedLine):
+    """The scripted line, counting the frames the host wrote."""
+
+    def __init__(self, replies: list[bytes]) -> None:
+        super().__init__(replies)
+        self.written: list[bytes] = []
+
+    def write(self, data: bytes) -> int:
+        self.written.append(bytes(data))
+        return super().write(data)
+
+
+def resends(request: RunSetVelocity, *, blocked: bool) -> int:
+    """How often request went out when its first answer is a UART error (Overrun, which
+    starts no realignment) and preempt() says driving is blocked (or not)."""
+    overrun = encode(Response(result=Result.Error_UART_Overrun))
+    line = CountingLine([overrun, encode(Response(result=Result.Ok))])
+    wire = FramedPort(line, crc=True, timeout=0.2, stats=LinkStats(), on_event=lambda _: None)
+    wire.preempt = lambda: blocked
+    try:
+        wire.transact(request)
+    finally:
+        wire.close()
+    return sum(frame == encode(request) for frame in line.written)
+
+
+def test_a_moving_velocity_is_not_sent_again_after_a_uart_error_once_driving_is_blocked() -> None:
+    """The link's preempt is "urgent work waits, or the blocker is set" (robot_link.py): an
+    e-stop latched between the first send and the resend stops the resend."""
+    moving = RunSetVelocity(0.3, 0.0)
+    assert resends(moving, blocked=False) == 2  # resent when nothing blocks
+    assert resends(moving, blocked=True) == 1   # not once blocked
+
+
+def test_a_zero_is_sent_again_after_a_uart_error_even_when_blocked() -> None:
+    assert resends(RunSetVelocity(0.0, 0.0), blocked=True) == 2
