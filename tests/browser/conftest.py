@@ -123,9 +123,10 @@ def driving(dashboard: Page, server: Server) -> Iterator[Page]:
         response = server.post("/api/mode", {"mode": "run"})
         assert response.status_code == 200, (response.text, server.state())
     wait_until(lambda: dashboard.get_by_test_id("mode-value").inner_text() == "run", 10, "run mode")
-    # "yours" only once the page itself could drive now (Run, link up, no e-stop): keys
-    # pressed before that are ignored by design
-    dashboard.locator('[data-testid="driver-status"][data-seat="yours"]').wait_for(timeout=20_000)
+    # The seat alone is not enough: role "driver" is the page's own canDrive() (its seat, its
+    # socket and the server's blocker, polled). A key pressed while the page still holds an
+    # older blocker (the e-stop of the test before) is dropped by design and never sent.
+    dashboard.locator('[data-testid="driver-status"][data-role="driver"]').wait_for(timeout=20_000)
     wait_until(lambda: server.http.get("/api/odometry").status_code == 200, 20, "odometry")
     wait_until(server.is_stopped, 10, "robot stopped before the test")
     yield dashboard

@@ -32,6 +32,16 @@ def until(check: Callable[[], Any], what: str) -> Any:
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def hal_ms(url: str) -> int:
+    """The board's HAL clock (ms since its power-up)."""
+    return int(post(url, {"action": "dump"}).json()["board"]["hal_ms"])
+
+
+def motors(url: str) -> list[bool]:
+    """Whether each motor driver runs, as the board holds it."""
+    return list(post(url, {"action": "dump"}).json()["board"]["motors_enabled"])
+
+
 @pytest.mark.slow
 def test_board_inputs_through_the_demo_server(
     demo: tuple[str, subprocess.Popen[str]],  # noqa: F811
@@ -61,10 +71,17 @@ def test_board_inputs_through_the_demo_server(
     assert answer.status_code == 200 and answer.json()["board"]["battery_volts"] == 11.6
 
     assert httpx.post(url + "api/mode", json={"mode": "run"}).status_code == 200
-    motors = post(url, {"action": "motors-click"}).json()["board"]["motors_enabled"]
-    assert motors == [False, False]  # Run: the drivers were on, the button stops them
-    motors = until(lambda: post(url, {"action": "motors-click"}).json()["board"][
-        "motors_enabled"] == [True, True], "the motors back on (past the 200 ms debounce)")
+    # The firmware's debounce counts from its last accepted press, 0 at power-up: a press in
+    # the board's first 200 ms is ignored.
+    until(lambda: hal_ms(url) > 250, "the board past its first 200 ms")
+    # A press while the board answers a poll runs its interrupt once the answer is out, so
+    # the state the click returns may not show it yet: wait for the board's own state.
+    assert post(url, {"action": "motors-click"}).status_code == 200
+    until(lambda: motors(url) == [False, False], "Run's drivers stopped by the button")
+    pressed_at = hal_ms(url)
+    until(lambda: hal_ms(url) > pressed_at + 250, "past the 200 ms debounce")
+    assert post(url, {"action": "motors-click"}).status_code == 200
+    until(lambda: motors(url) == [True, True], "the motors back on")
 
     pressed = post(url, {"action": "user-press"})
     assert pressed.status_code == 200 and pressed.json()["board"]["user_button"] == "down"
