@@ -54,9 +54,12 @@ from p3dx_web.scene.listener import SceneListener
 from protocol import DEFAULT_ROBOT
 
 log = logging.getLogger(__name__)
-DEMO_SWITCH_INTERVAL = 0.0005
-"""s: with Python's default 5 ms GIL switch interval a busy server starves the link's thread
-(and, with `demo_in_process`, the emulator's: measured 20 exchanges/s instead of 44)."""
+SWITCH_INTERVAL = 0.0005
+"""s: with Python's default 5 ms GIL switch interval a busy server starves the link's thread:
+each output's thread (scene, recorder, Foxglove, ROS 2) can hold the interpreter for 5 ms
+while a teleop frame waits to go out (teleop → wire p99 with every output on: 12.8 ms at
+5 ms, 9.1 ms at 0.5 ms; with `demo_in_process` the emulator starved too: 20 exchanges/s
+instead of 44)."""
 DEMO_TRANSACTION_TIMEOUT = 0.1
 """s: the demo's board is a process on the same (possibly busy) machine, so its answers can
 be late where a board's are not; the demo waits longer before calling an exchange lost."""
@@ -147,6 +150,7 @@ def _not_allowed(methods: list[str]) -> Any:
 
 async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitStack) -> None:
     """Start emulator (demo), link, controller, viser; register their stops in reverse."""
+    sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
     url = settings.serial
     profile_path = settings.profile or (DEMO_PROFILE_PATH if settings.demo else None)
     profile = load_requests(profile_path) if profile_path else []
@@ -162,7 +166,6 @@ async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitSt
         from emulator import EmulatorConfig
         from p3dx_web.demo.board import ThreadBoard, start_board
 
-        sys.setswitchinterval(min(sys.getswitchinterval(), DEMO_SWITCH_INTERVAL))
         timeout = max(timeout, DEMO_TRANSACTION_TIMEOUT)
         # The demo's board runs the firmware the server is told about (stock by default), with
         # the physics of --demo-profile if given.
