@@ -13,6 +13,7 @@ import { MotionPanel } from "./motion.js";
 import { enterReplay, replayText } from "./replay.js";
 import { TeleopSender } from "./teleop.js";
 import { TelemetryView } from "./telemetry.js";
+import { setHidden, setText } from "./dom.js";
 import { driveBlocker, driveHint, emergencySourceText, sceneUrl } from "./wording.js";
 
 const $ = (testid) => document.querySelector(`[data-testid="${testid}"]`);
@@ -84,8 +85,8 @@ const sender = new TeleopSender(teleopSocket, {
   },
   onSend: (command) => {
     state.lastSentWasZero = command.linear === 0 && command.angular === 0;
-    $("command-readout").textContent =
-      `${command.linear.toFixed(2)} m/s · ${command.angular.toFixed(2)} rad/s`;
+    setText($("command-readout"),
+      `${command.linear.toFixed(2)} m/s · ${command.angular.toFixed(2)} rad/s`);
   },
 });
 
@@ -294,12 +295,15 @@ async function pollState() {
 
 // Stale after a few poll periods without a status answer (at least half a second: the page
 // draws at 20 Hz and a loaded machine delays messages).
+const ODOMETRY_HZ = 20;
+const DRAW_PERIOD_MS = 1000 / ODOMETRY_HZ;
 const telemetry = new TelemetryView($, {
   staleAfterS: () => Math.max(0.5, 5 / (state.info?.poll_hz ?? 50)),
 });
 const motionPanel = new MotionPanel($, callApi);
 
-new ReconnectingSocket("/ws/odometry", {
+// 20 a second: what the page draws (every message costs the browser's processes a wake-up).
+new ReconnectingSocket(`/ws/odometry?max_hz=${ODOMETRY_HZ}`, {
   onOpen: () => {
     state.odometryOpen = true;
     render();
@@ -314,11 +318,13 @@ new ReconnectingSocket("/ws/odometry", {
   },
 });
 
-/** Redraw the plots and odometry readouts at most ~20 times a second. */
+/** Redraw the plots and odometry readouts 20 times a second while the tab is shown. A timer,
+ * not requestAnimationFrame: a frame requested costs the browser a frame even when nothing
+ * changed, and these draws touch the page only when something did. */
 function animate() {
+  if (document.visibilityState === "hidden") return;
   telemetry.draw();
   motionPanel.draw();
-  setTimeout(() => requestAnimationFrame(animate), 50);
 }
 
 /** Show the state: banners, mode switch, driver, e-stop, link health, hints. */
@@ -331,19 +337,19 @@ function render() {
   document.body.classList.toggle("driving", sender.sending);
   const socketsUp = state.teleopOpen && state.odometryOpen;
   const banner = $("connection-banner");
-  banner.hidden = socketsUp && state.robotConnected;
+  setHidden(banner, socketsUp && state.robotConnected);
   banner.textContent = !socketsUp
     ? "Disconnected — reconnecting…"
     : "Robot link down — the server is reconnecting to the robot…";
   const emergencyBanner = $("emergency-banner");
-  emergencyBanner.hidden = !state.emergency;
+  setHidden(emergencyBanner, !state.emergency);
   emergencyBanner.textContent =
     `EMERGENCY STOP latched${emergencySourceSuffix()} — press Release to continue`;
   $("estop").classList.toggle("latched", state.emergency);
   $("estop").querySelector(".estop-main").textContent = state.emergency ? "STOPPED" : "E-STOP";
   $("estop-release").disabled = !state.emergency;
 
-  $("mode-value").textContent = state.mode;
+  setText($("mode-value"), state.mode);
   $("mode-value").dataset.mode = state.mode;
   for (const button of document.querySelectorAll(".mode .seg")) {
     button.classList.toggle("selected", button.dataset.mode === state.mode);
@@ -360,23 +366,23 @@ function render() {
   const role = !state.teleopOpen ? "offline" : othersDrive ? "viewer" : blocker ? "blocked" : "driver";
   $("driver-status").dataset.role = role;
   $("driver-status").dataset.seat = !state.teleopOpen ? "none" : othersDrive ? "other" : "yours";
-  $("take-over").hidden = !othersDrive || !state.teleopOpen;
+  setHidden($("take-over"), !othersDrive || !state.teleopOpen);
   if (state.emergency) {
-    $("command-readout").textContent = "0.00 m/s · 0.00 rad/s (e-stop)";
+    setText($("command-readout"), "0.00 m/s · 0.00 rad/s (e-stop)");
   } else if ($("command-readout").textContent.endsWith("(e-stop)")) {
-    $("command-readout").textContent = "0.00 m/s · 0.00 rad/s";
+    setText($("command-readout"), "0.00 m/s · 0.00 rad/s");
   }
   updateConfigForms(document, state.mode, $("config-note"), { demo: Boolean(state.info?.demo) });
 
-  $("mode-hint").textContent = driveHint(state);
-  $("mode-hint").hidden = $("mode-hint").textContent === "";
+  setText($("mode-hint"), driveHint(state));
+  setHidden($("mode-hint"), $("mode-hint").textContent === "");
   const warnings = $("board-warnings");
   const warningText = (state.warnings ?? []).join(" · ");
   if (warnings.textContent !== warningText) {  // touch the DOM only on a change
-    warnings.textContent = warningText;
-    warnings.hidden = warningText === "";
+    setText(warnings, warningText);
+    setHidden(warnings, warningText === "");
   }
-  $("speed-value").textContent = `${Number(speedSlider.value).toFixed(2)} m/s`;
+  setText($("speed-value"), `${Number(speedSlider.value).toFixed(2)} m/s`);
 
   renderLink();
 }
@@ -384,16 +390,16 @@ function render() {
 /** A replaying server: what is replayed and where, no controls that cannot work. */
 function renderReplay() {
   const banner = $("connection-banner");
-  banner.hidden = state.odometryOpen;
-  banner.textContent = "Disconnected — reconnecting…";
-  $("emergency-banner").hidden = true;
-  $("mode-value").textContent = "replay";
+  setHidden(banner, state.odometryOpen);
+  setText(banner, "Disconnected — reconnecting…");
+  setHidden($("emergency-banner"), true);
+  setText($("mode-value"), "replay");
   $("mode-value").dataset.mode = "replay";
   const driver = $("driver-status");
   driver.querySelector(".driver-text").textContent = replayText(state.replay, state.replayStatus);
   driver.dataset.role = "replay";
   driver.dataset.seat = "none";
-  $("mode-hint").hidden = true;
+  setHidden($("mode-hint"), true);
   renderLink();
 }
 
@@ -401,18 +407,18 @@ function renderReplay() {
 function renderLink() {
   const link = state.link;
   if (link) {
-    $("link-fps").textContent = state.framesPerSecond === null ? "–" : state.framesPerSecond.toFixed(0);
-    $("link-crc").textContent = String(link.crc_errors ?? "–");
-    $("link-timeouts").textContent = String(link.timeouts ?? "–");
-    $("link-rtt").textContent = Number.isFinite(link.rtt_ms) ? link.rtt_ms.toFixed(1) : "–";
-    $("link-url").textContent = link.url ?? "";
+    setText($("link-fps"), state.framesPerSecond === null ? "–" : state.framesPerSecond.toFixed(0));
+    setText($("link-crc"), String(link.crc_errors ?? "–"));
+    setText($("link-timeouts"), String(link.timeouts ?? "–"));
+    setText($("link-rtt"), Number.isFinite(link.rtt_ms) ? link.rtt_ms.toFixed(1) : "–");
+    setText($("link-url"), link.url ?? "");
     // the link's own word, from the first missed answer (before it counts as a stall)
     const silent = link.connected && link.answering === false;
     const answering = $("link-answering");
     const text = silent ? (link.stalled ? "The board went silent (stalled)" : "The board is not answering") : "";
     if (answering.textContent !== text) {
-      answering.textContent = text;
-      answering.hidden = text === "";
+      setText(answering, text);
+      setHidden(answering, text === "");
     }
   }
 }
@@ -446,8 +452,8 @@ async function loadInfo() {
   setupPowerCycle(state.info, showMessage);
   setupBoardPanel(state.info, showMessage);
   const demo = state.info.demo ? " · demo (emulated robot)" : "";
-  $("scene-legend").hidden = !(state.info.demo && state.info.viser_url);
-  $("about").textContent = `p3dx-web ${state.info.version ?? ""}${demo} · poll ${state.info.poll_hz ?? "?"} Hz`;
+  setHidden($("scene-legend"), !(state.info.demo && state.info.viser_url));
+  setText($("about"), `p3dx-web ${state.info.version ?? ""}${demo} · poll ${state.info.poll_hz ?? "?"} Hz`);
   if (state.info.token_required && !accessToken()) {
     showMessage("This server needs an access token: open the page with ?token=…");
   }
@@ -459,4 +465,4 @@ loadInfo();
 pollState();
 setInterval(pollState, 1000);
 render();
-animate();
+setInterval(animate, DRAW_PERIOD_MS);

@@ -1,6 +1,8 @@
 // The motion panel: the motion the server runs (POST /api/motion), its progress, and Cancel.
 // Fed the `motion` summary every odometry message carries; Cancel is DELETE /api/motion.
 
+import { setHidden, setText } from "./dom.js";
+
 const SHOW_ENDED_MS = 8000;
 const STATE_TEXT = { running: "running", done: "done", cancelled: "cancelled", failed: "failed" };
 
@@ -36,15 +38,17 @@ export class MotionPanel {
     const summary = this.summary;
     const running = summary?.state === "running";
     const recent = this.endedAt !== null && Date.now() - this.endedAt < SHOW_ENDED_MS;
-    panel.hidden = !summary || !(running || recent);
+    setHidden(panel, !summary || !(running || recent));
     if (panel.hidden) return;
-    panel.dataset.state = summary.state;
-    this.find("motion-kind").textContent = summary.kind;
-    this.find("motion-state").textContent = STATE_TEXT[summary.state] ?? summary.state;
+    if (panel.dataset.state !== summary.state) panel.dataset.state = summary.state;
+    setText(this.find("motion-kind"), summary.kind);
+    setText(this.find("motion-state"), STATE_TEXT[summary.state] ?? summary.state);
     const progress = Number(summary.progress ?? 0);
-    this.find("motion-progress").value = Number.isFinite(progress) ? progress : 0;
-    this.find("motion-reason").textContent = summary.reason ?? "";
-    this.find("motion-cancel").hidden = !running;
+    const bar = this.find("motion-progress");
+    const value = Number.isFinite(progress) ? progress : 0;
+    if (bar.value !== value) bar.value = value;
+    setText(this.find("motion-reason"), summary.reason ?? "");
+    setHidden(this.find("motion-cancel"), !running);
   }
 
   /** Cancel the running motion; the server sends zero at once. */

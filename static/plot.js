@@ -16,6 +16,7 @@ export class StripChart {
     this.latestT = null;
     this.note = "";
     this.dirty = true;
+    this.drawnKey = null;
   }
 
   /** Move the right edge on to time t without a sample (no data: the trace slides away),
@@ -55,6 +56,11 @@ export class StripChart {
       canvas.width = width;
       canvas.height = height;
     }
+    // A still robot's flat lines look the same however far time has moved: skip the redraw
+    // (and the browser's raster and composite of it).
+    const key = this.stillKey(width, height);
+    if (key !== null && key === this.drawnKey) return;
+    this.drawnKey = key;
     const ctx = canvas.getContext("2d");
     ctx.setTransform(ratio, 0, 0, ratio, 0, 0);
     const w = canvas.clientWidth;
@@ -109,6 +115,34 @@ export class StripChart {
       ctx.fillText(this.note, w - 6, 14);
       ctx.textAlign = "start";
     }
+  }
+
+  /** A key for what the chart shows when it does not depend on time: every line flat and
+   * unbroken from before the left edge to the right edge. Two equal keys draw the same
+   * pixels; null when time moves something on the chart. */
+  stillKey(width, height) {
+    const frame = `${width}x${height} ${this.note}`;
+    if (this.latestT === null) return `empty ${frame}`;
+    const left = this.latestT - this.windowS;
+    const values = [];
+    for (const s of this.series) {
+      const points = s.points;
+      if (points.length === 0) {
+        values.push("none");
+        continue;
+      }
+      // both ends of the line must be off the visible span, or they slide with time
+      if (points[0][0] > left || points.at(-1)[0] !== this.latestT) return null;
+      let value = null;
+      for (let k = points.length - 1; k >= 0; k--) {
+        const [t, v] = points[k];
+        if (v === null || (value !== null && v !== value)) return null;
+        value = v;
+        if (t < left) break; // the segment entering from the left edge is the last one seen
+      }
+      values.push(value);
+    }
+    return `${values.join(",")} ${frame}`;
   }
 
   /** The polylines of series i as [[t, v], ...] lists: one per stretch without a gap. */

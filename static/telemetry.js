@@ -1,6 +1,7 @@
 // Telemetry: commanded vs measured velocity strip charts and the odometry readout, marked
 // stale (greyed, with its age) when no status answer has come for a while.
 
+import { setText } from "./dom.js";
 import { StripChart } from "./plot.js";
 
 const SERIES = [
@@ -88,21 +89,21 @@ export class TelemetryView {
     this.linear.draw();
     this.angular.draw();
     const card = this.find("odometry-card");
-    card.classList.toggle("stale", stale);
-    this.find("odometry-age").textContent = !stale ? ""
-      : age === null ? "held — no status answer yet" : `stale — last status ${formatAge(age)} ago`;
+    if (card.classList.contains("stale") !== stale) card.classList.toggle("stale", stale);
+    setText(this.find("odometry-age"), !stale ? ""
+      : age === null ? "held — no status answer yet" : `stale — last status ${formatAge(age)} ago`);
     if (!odometry) return;
     const fmt = (v, digits) => (Number.isFinite(v) ? v.toFixed(digits) : "–");
-    this.find("readout-x").textContent = fmt(odometry.pose.x, 3);
-    this.find("readout-y").textContent = fmt(odometry.pose.y, 3);
-    this.find("readout-theta").textContent = fmt((odometry.pose.theta * 180) / Math.PI, 1);
-    this.find("readout-v").textContent = fmt(odometry.twist?.linear, 2);
-    this.find("readout-omega").textContent = fmt(odometry.twist?.angular, 2);
+    setText(this.find("readout-x"), fmt(odometry.pose.x, 3));
+    setText(this.find("readout-y"), fmt(odometry.pose.y, 3));
+    setText(this.find("readout-theta"), fmt((odometry.pose.theta * 180) / Math.PI, 1));
+    setText(this.find("readout-v"), fmt(odometry.twist?.linear, 2));
+    setText(this.find("readout-omega"), fmt(odometry.twist?.angular, 2));
     const board = odometry.firmware;
     if (board) {
       const deg = fmt((board.theta * 180) / Math.PI, 1);
-      this.find("readout-firmware").textContent = `${fmt(board.x, 3)}, ${fmt(board.y, 3)} m, ${deg}°`;
+      setText(this.find("readout-firmware"), `${fmt(board.x, 3)}, ${fmt(board.y, 3)} m, ${deg}°`);
     }
-    this.find("readout-gaps").textContent = Number.isFinite(odometry.gaps) ? String(odometry.gaps) : "–";
+    setText(this.find("readout-gaps"), Number.isFinite(odometry.gaps) ? String(odometry.gaps) : "–");
   }
 }

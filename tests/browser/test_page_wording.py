@@ -107,6 +107,43 @@ def test_the_plot_breaks_at_gaps_and_starts_over_after_a_jump_back(fresh: Page) 
     assert drawn == {"gap": [3, 2], "back": [[5, 5.02]]}
 
 
+def test_a_still_chart_is_drawn_once_until_something_moves(fresh: Page) -> None:
+    """Flat lines reaching past both edges look the same however far time moves: the chart
+    skips their redraw; a new value, a line end in view or a note draws again."""
+    seen = fresh.evaluate("""async () => {
+        const { StripChart } = await import("./plot.js");
+        const canvas = document.createElement("canvas");
+        canvas.style.width = "300px";
+        canvas.style.height = "80px";
+        document.body.append(canvas);
+        let clears = 0;
+        const ctx = canvas.getContext("2d");
+        const clear = ctx.clearRect.bind(ctx);
+        ctx.clearRect = (...a) => { clears += 1; clear(...a); };
+        const chart = new StripChart(canvas, {
+            series: [{ name: "commanded" }, { name: "measured" }], gapS: () => 0.5 });
+        const draws = () => { const before = clears; chart.draw(); return clears - before; };
+        const seen = {};
+        chart.push(0, [0, 0]);
+        seen.start = draws();
+        chart.push(0.02, [0, 0]);
+        seen.leftEndInView = draws();
+        let t = 0.02;
+        while (t < 12) { t += 0.02; chart.push(t, [0, 0]); }
+        seen.flatFirst = draws();
+        chart.push(t + 0.02, [0, 0]);
+        seen.flatAgain = draws();
+        chart.push(t + 0.04, [0, 0.1]);
+        seen.moved = draws();
+        chart.advanceTo(t + 1, "no data for 1.0 s");
+        seen.note = draws();
+        canvas.remove();
+        return seen;
+    }""")
+    assert seen == {"start": 1, "leftEndInView": 1, "flatFirst": 1, "flatAgain": 0,
+                    "moved": 1, "note": 1}
+
+
 def test_a_fresh_page_shows_the_history_newest_first(browser: Browser, server: Server) -> None:
     assert server.post("/api/mode", {"mode": "run"}).status_code == 200
     assert server.post("/api/emergency", {"active": True}).status_code == 200

@@ -59,3 +59,22 @@ def test_scene_off_is_remembered_and_a_hidden_tab_stops_the_scene(page: Page,
     page.get_by_test_id("scene-toggle").dispatch_event("click")
     wait_until(lambda: viser_port in str(frame_state(page)["src"]), 10, "the scene on again")
     assert not page.get_by_test_id("scene-off-note").is_visible()
+
+
+def test_without_a_gpu_the_scene_is_drawn_at_half_resolution(page: Page, server: Server) -> None:
+    """Headless Chromium here draws WebGL in software (SwiftShader): the page asks viser for
+    half resolution, and viser's canvas has half as many pixels each way as it shows."""
+    wait_until(lambda: "fixedDpr=0.5" in str(frame_state(page)["src"]), 20, "the light scene")
+    assert page.get_by_test_id("viser-frame").get_attribute("data-light") == "true"
+    assert "half resolution" in str(page.get_by_test_id("scene-toggle").get_attribute("title"))
+    frame = page.get_by_test_id("viser-frame").element_handle().content_frame()
+    assert frame is not None
+
+    def sizes() -> list[list[int]]:
+        return list(frame.evaluate("[...document.querySelectorAll('canvas')]"
+                                   ".map(c => [c.width, c.clientWidth])"))
+
+    # viser sizes its canvas once laid out (a new canvas is 300 px wide): wait for the scene's
+    wait_until(lambda: any(shown > 400 and abs(width - shown / 2) <= 1
+                           for width, shown in sizes()), 60,
+               "viser's canvas at half the pixels it shows")
