@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import math
 import uuid
 from collections import deque
 from typing import Any
@@ -33,6 +34,8 @@ from p3dx_web.safety.knowledge import BoardState
 router = APIRouter(tags=["websocket"])
 ODOMETRY_QUEUE_SIZE = 16
 MAX_TELEOP_MESSAGE = 1024
+MAX_ODOMETRY_HZ = 1000.0
+"""The highest `max_hz` a client may ask for (the link never polls near it)."""
 SLOW_CLIENT_TIMEOUT = 5.0
 """s a single odometry send may stay blocked (the client stopped reading) before it is dropped."""
 WATCHDOG_PERIOD = 1.0
@@ -45,17 +48,24 @@ class OdometryFeed:
     The fan-out's per-client, per-message work is a deque append and, when the client's
     sender is idle, one future set; the sender is the client's only task."""
 
-    __slots__ = ("backlog", "sender", "sending_since", "waiter")
+    __slots__ = ("backlog", "next_at", "period", "sender", "sending_since", "waiter")
 
-    def __init__(self) -> None:
+    def __init__(self, max_hz: float | None = None) -> None:
+        """max_hz: at most this many messages a second (the newest after a pause), or all."""
         self.backlog: deque[str] = deque(maxlen=ODOMETRY_QUEUE_SIZE)
+        self.period = 0.0 if max_hz is None else 1.0 / max_hz
+        self.next_at = -math.inf
         self.waiter: asyncio.Future[None] | None = None
         self.sending_since: float | None = None
         """Loop time the send in progress started (None between sends): for the watchdog."""
         self.sender: asyncio.Task[None] | None = None
 
-    def put(self, text: str) -> None:
-        """Add one message and wake the sender if it waits (loop thread only)."""
+    def put(self, text: str, now: float) -> None:
+        """Add one message (unless within `period` of the last one taken) and wake the sender
+        if it waits (loop thread only)."""
+        if now < self.next_at:
+            return
+        self.next_at = now + self.period
         self.backlog.append(text)
         waiter = self.waiter
         if waiter is not None:
@@ -89,9 +99,9 @@ class OdometryFanout:
         """How many odometry streams are being fed."""
         return len(self._feeds)
 
-    def subscribe(self) -> OdometryFeed:
-        """A new client's feed."""
-        feed = OdometryFeed()
+    def subscribe(self, max_hz: float | None = None) -> OdometryFeed:
+        """A new client's feed (every message, or at most max_hz a second)."""
+        feed = OdometryFeed(max_hz)
         self._feeds.add(feed)
         return feed
 
@@ -106,9 +116,9 @@ class OdometryFanout:
         if not feeds:
             return
         encoded = event.encoded
-        for feed in feeds:
-            feed.put(encoded)
         now = asyncio.get_running_loop().time()
+        for feed in feeds:
+            feed.put(encoded, now)
         if now >= self._next_check:
             self._next_check = now + WATCHDOG_PERIOD
             self.drop_stuck(now)
@@ -127,10 +137,16 @@ class OdometryFanout:
 
 @router.websocket("/ws/odometry")
 async def odometry_stream(websocket: WebSocket) -> None:
-    """Push every new odometry message (with the commanded velocity) to this client."""
+    """Push every new odometry message (with the commanded velocity) to this client, or with
+    `?max_hz=N` at most N a second (a display that needs no more: the dashboard asks 20)."""
     fanout: OdometryFanout = websocket.app.state.odometry_fanout
     await websocket.accept()
-    feed = fanout.subscribe()
+    try:
+        max_hz = odometry_rate(websocket.query_params.get("max_hz"))
+    except ValueError as error:
+        await websocket.close(code=1008, reason=str(error))
+        return
+    feed = fanout.subscribe(max_hz)
     sender = feed.sender = asyncio.create_task(_send_odometry(websocket, feed))
     receiver: asyncio.Task[Any] | None = None
     try:
@@ -144,6 +160,20 @@ async def odometry_stream(websocket: WebSocket) -> None:
     finally:
         fanout.unsubscribe(feed)
         await _cancel(sender, receiver)
+
+
+def odometry_rate(text: str | None) -> float | None:
+    """`max_hz` of `/ws/odometry` as a rate (None: every message); ValueError if not one."""
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0.0 < value <= MAX_ODOMETRY_HZ:  # NaN and inf fail too
+        raise ValueError(f"max_hz must be a number above 0 and at most {MAX_ODOMETRY_HZ:g}, "
+                         f"got {text!r}")
+    return value
 
 
 async def _send_odometry(websocket: WebSocket, feed: OdometryFeed) -> None:

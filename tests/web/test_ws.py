@@ -9,7 +9,7 @@ from typing import Any
 
 import httpx
 import pytest
-from websockets.exceptions import InvalidStatus
+from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import ClientConnection, connect
 
 from emulator.transport import EmulatorHandle
@@ -66,6 +66,36 @@ def test_odometry_arrives_at_about_the_poll_rate(base_url: str) -> None:
     assert messages[0]["command"] == {"linear": 0.0, "angular": 0.0,
                                       "source": messages[0]["command"]["source"]}
     assert "pose" in other
+
+
+def test_max_hz_thins_one_clients_odometry_and_no_other(base_url: str) -> None:
+    to_run(base_url)
+    with ws(base_url, "/ws/odometry?max_hz=2") as thin, ws(base_url, "/ws/odometry") as full:
+        thin_seqs = []
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end:
+            thin_seqs.append(json.loads(thin.recv(timeout=2))["seq"])
+        full_seqs = []
+        while True:  # what the full client got meanwhile, without waiting for more
+            try:
+                full_seqs.append(json.loads(full.recv(timeout=0))["seq"])
+            except TimeoutError:
+                break
+    # 2 a second out of the poll's 50: the thin client skips messages between the ones it gets
+    assert len(thin_seqs) >= 3
+    assert all(b - a >= 2 for a, b in zip(thin_seqs, thin_seqs[1:], strict=False)), thin_seqs
+    # the other client still gets every one
+    assert len(full_seqs) > 2 * len(thin_seqs)
+    assert all(b - a == 1 for a, b in zip(full_seqs, full_seqs[1:], strict=False)), full_seqs
+
+
+@pytest.mark.parametrize("rate", ["0", "-5", "abc", "nan", "inf", "1001"])
+def test_a_bad_max_hz_is_refused_with_a_reason(base_url: str, rate: str) -> None:
+    with ws(base_url, f"/ws/odometry?max_hz={rate}") as socket:
+        with pytest.raises(ConnectionClosed) as closed:
+            socket.recv(timeout=5)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+    assert "max_hz" in closed.value.rcvd.reason
 
 
 def test_teleop_first_drives_second_watches_and_takes_over(base_url: str) -> None:
