@@ -7,7 +7,8 @@ channel, one ROS 2 subscriber of `odometry` and 10 `/ws/odometry` clients, every
 reading in a process of its own. The board is an emulator in a child process
 (`p3dx_web.demo.board.ChildBoard`, as the demo runs it), so only the server (and this bench's
 teleop client, the same off and on) runs in this process's interpreter. On and off take
-turns, so load drift hits both alike.
+turns, so load drift hits both alike; the full run then turns each output on alone, to say
+which of them costs the critical path.
 """
 
 from __future__ import annotations
@@ -56,34 +57,49 @@ class Drain:
             self.process.stdout.close()
 
 
+OUTPUTS = ("scene", "recording", "foxglove", "ros2", "odometry clients")
+"""Each output and its client(s); `outputs()` turns on any set of them."""
+
+
 @contextlib.contextmanager
-def outputs(on: bool) -> Iterator[Rig]:
-    """The rig with every output and its clients on, or none."""
+def outputs(on: bool | frozenset[str]) -> Iterator[Rig]:
+    """The rig with these outputs and their clients on (True: all, False: none)."""
     from .ros2 import DOMAIN, Subscriber
 
+    which = frozenset(OUTPUTS) if on is True else frozenset() if on is False else on
     with tempfile.TemporaryDirectory(prefix="p3dx-bench-rec-") as scratch:
         overrides: dict[str, Any] = {}
-        if on:
-            overrides = {"viser": True, "viser_port": 0, "record": True,
-                         "record_dir": Path(scratch), "foxglove": True, "foxglove_port": 0,
-                         "ros2": True, "ros2_domain_id": DOMAIN}
-        subscriber = Subscriber() if on else None
+        if "scene" in which:
+            overrides.update(viser=True, viser_port=0)
+        if "recording" in which:
+            overrides.update(record=True, record_dir=Path(scratch))
+        if "foxglove" in which:
+            overrides.update(foxglove=True, foxglove_port=0)
+        if "ros2" in which:
+            overrides.update(ros2=True, ros2_domain_id=DOMAIN)
+        subscriber = Subscriber() if "ros2" in which else None
         drain: Drain | None = None
         fox = None
         try:
             with rig(POLL_HZ, board_process=True, **overrides) as r:
-                if on:
-                    app = r.app
+                app = r.app
+                clients = []
+                if "ros2" in which:
                     wait_for(app.state.ros2.ready.is_set, timeout=60, what="ROS 2 node")
                     assert subscriber is not None
                     wait_for(lambda: subscriber.delays(), timeout=60, what="odometry over DDS")
+                if "scene" in which:
                     import viser
 
                     viser_url = app.state.viser_url.replace("http", "ws", 1).rstrip("/")
-                    ws = r.url.replace("http", "ws", 1) + "/ws/odometry"
-                    drain = Drain([f"{viser_url}|viser-v{viser.__version__}",
-                                   *[ws] * ODOMETRY_CLIENTS])
+                    clients.append(f"{viser_url}|viser-v{viser.__version__}")
+                if "odometry clients" in which:
+                    clients += [r.url.replace("http", "ws", 1) + "/ws/odometry"] * ODOMETRY_CLIENTS
+                if clients:
+                    drain = Drain(clients)
+                if "foxglove" in which:
                     fox = _with_client(r, 3600.0)
+                if "recording" in which:
                     assert app.state.recording is not None
                 yield r
         finally:
@@ -120,26 +136,30 @@ def latencies(r: Rig, count: int) -> tuple[list[float], int]:
 
 
 def run(quick: bool = False) -> list[Row]:
-    """All outputs on ÷ all off: teleop → wire p99 from the server's receipt."""
+    """All outputs on ÷ all off: teleop → wire p99 from the server's receipt; then (full run)
+    each output alone ÷ off, to say which one costs the critical path."""
     count, rounds = (8, 1) if quick else (150, 2)
-    measured: dict[bool, list[float]] = {False: [], True: []}
-    lost = {False: 0, True: 0}
-    stalls = {False: 0, True: 0}
+    singles = () if quick else OUTPUTS
+    configs: list[bool | frozenset[str]] = [False, True, *(frozenset({o}) for o in singles)]
+    measured: dict[Any, list[float]] = {c: [] for c in configs}
+    lost = dict.fromkeys(configs, 0)
+    stalls = dict.fromkeys(configs, 0)
     for _ in range(rounds):
-        for on in (False, True):
-            with outputs(on) as r:
+        for config in configs:
+            with outputs(config) as r:
                 stats = r.app.state.controller.link.stats
                 before = stats.stalls
                 found, missing = latencies(r, count)
-                measured[on] += found
-                lost[on] += missing
-                stalls[on] += stats.stalls - before
+                measured[config] += found
+                lost[config] += missing
+                stalls[config] += stats.stalls - before
     off99, on99 = (percentile(measured[on], 99) for on in (False, True))
     budget = EXCHANGE_MS + 1.0
-    return [
+    rows = [
         Row("teleop → wire p99 from server receipt, all outputs off", off99, "ms",
             f"n={len(measured[False])}, {lost[False]} never sent within 2 s, link stalls "
-            f"{stalls[False]}; poll {POLL_HZ:g} Hz; board in its own process"),
+            f"{stalls[False]}; poll {POLL_HZ:g} Hz; board in its own process; GIL switch "
+            f"interval {sys.getswitchinterval() * 1e3:g} ms"),
         Row("teleop → wire p99 from server receipt, all outputs on", on99, "ms",
             f"n={len(measured[True])}, {lost[True]} never sent within 2 s, link stalls "
             f"{stalls[True]}; scene + 1 scene client, recording, 1 Foxglove client, "
@@ -148,3 +168,11 @@ def run(quick: bool = False) -> list[Row]:
         Row("teleop → wire p99 all on ÷ (one exchange + 1 ms)", on99 / budget, "ratio",
             f"{budget:.2f} ms budget; target ≤ 1"),
     ]
+    for name in singles:
+        alone = frozenset({name})
+        p99 = percentile(measured[alone], 99)
+        rows.append(Row(f"teleop → wire p99, off ÷ {name} alone", off99 / p99, "ratio",
+                        f"{p99:.2f} ms alone, p50 {percentile(measured[alone], 50):.2f}; "
+                        f"n={len(measured[alone])}, {lost[alone]} never sent, "
+                        f"link stalls {stalls[alone]}"))
+    return rows

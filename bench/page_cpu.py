@@ -5,12 +5,15 @@ the dashboard in headless Debian Chromium with software WebGL (`--disable-gpu`),
 machine without a GPU. CPU is summed over every Chromium process this bench started (browser,
 GPU, renderers, the scene's own process), from /proc, over each window:
 
-- still: robot in Run at rest, no input;
+- still: robot in Run at rest, no input, from 12 s after it stopped (the plots' 10 s window
+  has scrolled the drive out);
 - driving: W and A held (a circle), the page's teleop keep-alive running;
 
 first with the scene shown, then with the page's "Scene off" control (as a user clicks it).
 Then the soak: driving in turns (forward, arcs, stops) with the scene on, counting the link's
-stalls and timeouts per exchange. Every figure is from the same run, with the load average.
+stalls and timeouts per exchange. Every figure is from the same run, with the load average
+and each window's split by Chromium process kind (the GPU process draws the scene's software
+WebGL and composites the page).
 """
 
 from __future__ import annotations
@@ -27,6 +30,9 @@ from .common import Row
 from .rig import DemoProcess, enter_run, wait_for
 
 TICKS = os.sysconf("SC_CLK_TCK")
+STILL_SETTLE_S = 12.0
+"""s from the robot stopping to a still window: the page's plots show the last 10 s, so until
+then they still scroll the drive's trace out (drawing, as they must)."""
 
 
 def _descendants(root: int) -> list[int]:
@@ -49,6 +55,16 @@ def _descendants(root: int) -> list[int]:
     return found
 
 
+def process_kind(pid: int) -> str:
+    """Chromium's name for a process's role: browser, renderer, gpu-process, utility."""
+    try:
+        words = Path(f"/proc/{pid}/cmdline").read_text().replace("\0", " ").split()
+    except OSError:
+        return "gone"
+    kinds = [word[len("--type="):] for word in words if word.startswith("--type=")]
+    return kinds[0] if kinds else "browser"
+
+
 def chromium_cpu() -> dict[int, float]:
     """User + system CPU seconds of every Chromium process under this one, by pid."""
     found: dict[int, float] = {}
@@ -63,19 +79,26 @@ def chromium_cpu() -> dict[int, float]:
     return found
 
 
-def cores_over(seconds: float) -> float:
-    """Chromium's cores over a window: per-process CPU sampled every 0.25 s and summed, so a
-    process that ends meanwhile (the scene's, when unloaded) keeps what it used."""
+def cores_over(seconds: float) -> tuple[float, dict[str, float]]:
+    """Chromium's cores over a window, in all and by process kind: per-process CPU sampled
+    every 0.25 s and summed, so a process that ends meanwhile (the scene's, when unloaded)
+    keeps what it used."""
     last = chromium_cpu()
-    used, t0 = 0.0, time.perf_counter()
+    kinds = {pid: process_kind(pid) for pid in last}
+    used: dict[str, float] = {}
+    t0 = time.perf_counter()
     end = t0 + seconds
     while True:
         time.sleep(min(0.25, max(0.0, end - time.perf_counter())))
         now = chromium_cpu()
-        used += sum(cpu - last.get(pid, 0.0) for pid, cpu in now.items())
+        for pid, cpu in now.items():
+            kind = kinds.setdefault(pid, process_kind(pid))
+            used[kind] = used.get(kind, 0.0) + cpu - last.get(pid, 0.0)
         last.update(now)
         if time.perf_counter() >= end:
-            return used / (time.perf_counter() - t0)
+            elapsed = time.perf_counter() - t0
+            by_kind = {kind: value / elapsed for kind, value in used.items()}
+            return sum(by_kind.values()), by_kind
 
 
 def link_counts(http: httpx.Client) -> dict[str, int]:
@@ -125,12 +148,17 @@ def drive_pattern(page: Any, seconds: float) -> None:
         k += 1
 
 
-def measure(window: float, soak: float) -> tuple[dict[str, float], dict[str, int], float]:
-    """(cores per window name, soak counter deltas, soak seconds)."""
+Cores = tuple[float, dict[str, float]]
+
+
+def measure(window: float, soak: float,
+            settle: float) -> tuple[dict[str, Cores], dict[str, int], float]:
+    """(cores in all and by process kind per window name, soak counter deltas, soak
+    seconds); each still window starts settle s after the robot stopped."""
     from playwright.sync_api import sync_playwright
 
     check_chromium()
-    cores: dict[str, float] = {}
+    cores: dict[str, Cores] = {}
     with DemoProcess("--no-foxglove") as demo, sync_playwright() as playwright:
         base = demo.wait_ready()
         browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
@@ -143,6 +171,7 @@ def measure(window: float, soak: float) -> tuple[dict[str, float], dict[str, int
                 for on in (True, False):
                     label = "scene on" if on else "scene off"
                     scene_on(page, on)
+                    time.sleep(settle)
                     cores[f"{label}, still"] = cores_over(window)
                     keys = page.keyboard
                     keys.down("KeyW")
@@ -166,14 +195,19 @@ def measure(window: float, soak: float) -> tuple[dict[str, float], dict[str, int
 def run(quick: bool = False) -> list[Row]:
     """Scene on and off, still and driving; then the soak with the scene on."""
     window, soak = (5.0, 10.0) if quick else (30.0, float(os.environ.get("P3DX_SOAK_S", 600)))
+    settle = 1.0 if quick else STILL_SETTLE_S
     load0 = os.getloadavg()[0]
-    cores, counts, seconds = measure(window, soak)
+    cores, counts, seconds = measure(window, soak, settle)
     load1 = os.getloadavg()[0]
     rows: list[Row] = []
-    for name, value in cores.items():
+    for name, (value, by_kind) in cores.items():
         goal = 0.15 if "still" in name else 0.4
+        split = ", ".join(f"{kind} {share:.3f}" for kind, share
+                          in sorted(by_kind.items(), key=lambda item: -item[1]) if share >= 0.005)
+        wait = f"; from {settle:g} s after the robot stopped" if "still" in name else ""
         rows.append(Row(f"page CPU, {name} ({window:g} s)", value, "cores",
-                        f"all Chromium processes, software WebGL; target ≤ {goal}"))
+                        f"all Chromium processes, software WebGL ({split}){wait}; "
+                        f"target ≤ {goal}"))
     exchanges = max(1, counts["tx_frames"])
     rows += [
         Row(f"demo driven {seconds:.0f} s with the page and scene open: stalls",
