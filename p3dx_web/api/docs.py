@@ -59,6 +59,9 @@ While the board answers no status (Config, Emergency, a silent board, the link d
 message comes at 5 Hz once none came for 0.4 s: the host pose where it was, `"stale": true`,
 `"twist": null`, `"age"` (s since the last status answer, null before the first). A client
 that stops reading loses the oldest messages and is dropped after 5 s stuck.
+`?max_hz=N` (0.1 ≤ N ≤ 1000) thins this client to at most N messages a second, ending on the
+newest (one held back goes out when its period ends); a bad N closes with code 1008 and the
+reason.
 
 ### `WS /ws/teleop` (drive; needs the token when one is set)
 

@@ -34,8 +34,9 @@ from p3dx_web.safety.knowledge import BoardState
 router = APIRouter(tags=["websocket"])
 ODOMETRY_QUEUE_SIZE = 16
 MAX_TELEOP_MESSAGE = 1024
-MAX_ODOMETRY_HZ = 1000.0
-"""The highest `max_hz` a client may ask for (the link never polls near it)."""
+MIN_ODOMETRY_HZ, MAX_ODOMETRY_HZ = 0.1, 1000.0
+"""The `max_hz` a client may ask for: a message at least every 10 s, and at most a rate the
+link never polls near."""
 SLOW_CLIENT_TIMEOUT = 5.0
 """s a single odometry send may stay blocked (the client stopped reading) before it is dropped."""
 WATCHDOG_PERIOD = 1.0
@@ -43,29 +44,62 @@ WATCHDOG_PERIOD = 1.0
 
 
 class OdometryFeed:
-    """One client's bounded backlog of encoded messages (the oldest drops out when full).
+    """One client's bounded backlog of encoded messages (the oldest drops out when full),
+    optionally thinned to at most one message a `period`, always ending on the newest.
 
     The fan-out's per-client, per-message work is a deque append and, when the client's
     sender is idle, one future set; the sender is the client's only task."""
 
-    __slots__ = ("backlog", "next_at", "period", "sender", "sending_since", "waiter")
+    __slots__ = ("backlog", "flush", "next_at", "pending", "period", "sender", "sending_since",
+                 "waiter")
 
     def __init__(self, max_hz: float | None = None) -> None:
-        """max_hz: at most this many messages a second (the newest after a pause), or all."""
+        """max_hz: at most this many messages a second, or every message (None)."""
         self.backlog: deque[str] = deque(maxlen=ODOMETRY_QUEUE_SIZE)
         self.period = 0.0 if max_hz is None else 1.0 / max_hz
         self.next_at = -math.inf
+        """Loop time the next message may be taken."""
+        self.pending: str | None = None
+        """The newest message held back by the rate, sent at `next_at` unless a newer comes."""
+        self.flush: asyncio.TimerHandle | None = None
         self.waiter: asyncio.Future[None] | None = None
         self.sending_since: float | None = None
         """Loop time the send in progress started (None between sends): for the watchdog."""
         self.sender: asyncio.Task[None] | None = None
 
     def put(self, text: str, now: float) -> None:
-        """Add one message (unless within `period` of the last one taken) and wake the sender
-        if it waits (loop thread only)."""
-        if now < self.next_at:
+        """Add one message, or within `period` of the last one taken hold it (the newest
+        held goes out when the period ends, so the last message is never lost); loop thread
+        only."""
+        if now >= self.next_at:
+            self.pending = None
+            self._take(text, now)
             return
-        self.next_at = now + self.period
+        self.pending = text
+        if self.flush is None:
+            self.flush = asyncio.get_running_loop().call_at(self.next_at, self._flush)
+
+    def close(self) -> None:
+        """Send nothing held back any more."""
+        if self.flush is not None:
+            self.flush.cancel()
+            self.flush = None
+        self.pending = None
+
+    def _flush(self) -> None:
+        self.flush = None
+        text, self.pending = self.pending, None
+        if text is not None:
+            self._take(text, asyncio.get_running_loop().time())
+
+    def _take(self, text: str, now: float) -> None:
+        if self.flush is not None:
+            self.flush.cancel()
+            self.flush = None
+        if self.period:
+            # on schedule: the next slot one period on (no drift); after a pause: from now
+            late = now - self.next_at >= self.period
+            self.next_at = now + self.period if late else self.next_at + self.period
         self.backlog.append(text)
         waiter = self.waiter
         if waiter is not None:
@@ -108,6 +142,7 @@ class OdometryFanout:
     def unsubscribe(self, feed: OdometryFeed) -> None:
         """Stop feeding feed."""
         self._feeds.discard(feed)
+        feed.close()
 
     def on_event(self, event: events.Event) -> None:
         """Put the message, encoded once, in every client's feed."""
@@ -132,6 +167,8 @@ class OdometryFanout:
 
     def stop(self) -> None:
         """Feed nobody any more."""
+        for feed in self._feeds:
+            feed.close()
         self._feeds.clear()
 
 
@@ -163,16 +200,18 @@ async def odometry_stream(websocket: WebSocket) -> None:
 
 
 def odometry_rate(text: str | None) -> float | None:
-    """`max_hz` of `/ws/odometry` as a rate (None: every message); ValueError if not one."""
+    """`max_hz` of `/ws/odometry` as a rate (None: every message); ValueError if not one.
+    The reason quotes at most 16 characters of the text: a close reason holds 123 bytes."""
     if text is None:
         return None
     try:
         value = float(text)
     except ValueError:
         value = math.nan
-    if not 0.0 < value <= MAX_ODOMETRY_HZ:  # NaN and inf fail too
-        raise ValueError(f"max_hz must be a number above 0 and at most {MAX_ODOMETRY_HZ:g}, "
-                         f"got {text!r}")
+    if not MIN_ODOMETRY_HZ <= value <= MAX_ODOMETRY_HZ:  # NaN and inf fail too
+        shown = repr(text[:16]) + ("…" if len(text) > 16 else "")
+        raise ValueError(f"max_hz must be a number from {MIN_ODOMETRY_HZ:g} to "
+                         f"{MAX_ODOMETRY_HZ:g}, got {shown}")
     return value
 
 

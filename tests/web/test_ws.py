@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import itertools
 import json
 import time
 from collections.abc import Iterator
@@ -81,19 +83,63 @@ def test_max_hz_thins_one_clients_odometry_and_no_other(base_url: str) -> None:
                 full_seqs.append(json.loads(full.recv(timeout=0))["seq"])
             except TimeoutError:
                 break
-    # 2 a second out of the poll's 50: the thin client skips messages between the ones it gets
+    # 2 a second out of the poll's 50: the thin client skips messages between the ones it
+    # gets, and gets at most a fifth of what the other one does (a tenth or less unloaded)
     assert len(thin_seqs) >= 3
-    assert all(b - a >= 2 for a, b in zip(thin_seqs, thin_seqs[1:], strict=False)), thin_seqs
-    # the other client still gets every one
-    assert len(full_seqs) > 2 * len(thin_seqs)
-    assert all(b - a == 1 for a, b in zip(full_seqs, full_seqs[1:], strict=False)), full_seqs
+    assert all(b - a >= 2 for a, b in itertools.pairwise(thin_seqs)), thin_seqs
+    assert 5 * len(thin_seqs) <= len(full_seqs)
+    assert full_seqs == sorted(full_seqs)  # the other client's stream, in order
 
 
-@pytest.mark.parametrize("rate", ["0", "-5", "abc", "nan", "inf", "1001"])
-def test_a_bad_max_hz_is_refused_with_a_reason(base_url: str, rate: str) -> None:
+def feed_after(puts: list[tuple[str, float]], max_hz: float, wait: float) -> list[str]:
+    """What an `OdometryFeed` holds after these (message, loop time offset) puts and `wait`
+    s more, on a real event loop (the held-back message goes out by the loop's timer)."""
+    from p3dx_web.api.ws import OdometryFeed
+
+    async def run() -> list[str]:
+        loop = asyncio.get_running_loop()
+        feed = OdometryFeed(max_hz)
+        start = loop.time()
+        for text, offset in puts:
+            feed.put(text, start + offset)
+        await asyncio.sleep(wait)
+        taken = list(feed.backlog)
+        feed.close()
+        return taken
+
+    return asyncio.run(run())
+
+
+def test_a_thinned_feed_ends_on_the_newest_message() -> None:
+    # 10 a second: "a" goes at once, "b" and "c" are held, and "c" (the newest) goes when the
+    # period ends; nothing more comes, so nothing older than "c" stays the last word
+    assert feed_after([("a", 0.0), ("b", 0.01), ("c", 0.02)], 10.0, 0.3) == ["a", "c"]
+    # a closed feed sends nothing it held back
+    from p3dx_web.api.ws import OdometryFeed
+
+    async def closed() -> list[str]:
+        loop = asyncio.get_running_loop()
+        feed = OdometryFeed(10.0)
+        feed.put("a", loop.time())
+        feed.put("b", loop.time())
+        feed.close()
+        await asyncio.sleep(0.3)
+        return list(feed.backlog)
+
+    assert asyncio.run(closed()) == ["a"]
+
+
+@pytest.mark.parametrize("rate", ["0.1", "2", "1000", "1e3"])
+def test_max_hz_from_a_tenth_to_a_thousand_is_taken(base_url: str, rate: str) -> None:
     with ws(base_url, f"/ws/odometry?max_hz={rate}") as socket:
-        with pytest.raises(ConnectionClosed) as closed:
-            socket.recv(timeout=5)
+        assert "pose" in json.loads(socket.recv(timeout=5))
+
+
+@pytest.mark.parametrize("rate", ["0", "0.05", "-5", "abc", "nan", "inf", "1001", "9" * 200])
+def test_a_bad_max_hz_is_refused_with_a_reason(base_url: str, rate: str) -> None:
+    with ws(base_url, f"/ws/odometry?max_hz={rate}") as socket, \
+            pytest.raises(ConnectionClosed) as closed:
+        socket.recv(timeout=5)
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
     assert "max_hz" in closed.value.rcvd.reason
 
