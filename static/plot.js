@@ -17,6 +17,11 @@ export class StripChart {
     this.note = "";
     this.dirty = true;
     this.drawnKey = null;
+    // a canvas the browser lost and gave back is blank: draw it again
+    canvas.addEventListener("contextrestored", () => {
+      this.drawnKey = null;
+      this.dirty = true;
+    });
   }
 
   /** Move the right edge on to time t without a sample (no data: the trace slides away),
@@ -92,6 +97,11 @@ export class StripChart {
       ctx.stroke();
     }
     if (this.latestT === null) return;
+    // the lines stay inside the plot: samples kept past its left edge draw nothing
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(left, 0, plotW, h);
+    ctx.clip();
     for (const s of this.series) {
       ctx.strokeStyle = s.color;
       ctx.lineWidth = s.dashed ? 1.5 : 2;
@@ -107,6 +117,7 @@ export class StripChart {
       }
       ctx.stroke();
     }
+    ctx.restore();
     ctx.setLineDash([]);
     if (this.note) {
       ctx.fillStyle = "#ecc94b";
@@ -118,8 +129,9 @@ export class StripChart {
   }
 
   /** A key for what the chart shows when it does not depend on time: every line flat and
-   * unbroken from before the left edge to the right edge. Two equal keys draw the same
-   * pixels; null when time moves something on the chart. */
+   * unbroken from before the left edge to the right edge (lines are clipped to the plot).
+   * Two equal keys draw the same lines (a dashed line's dashes may sit elsewhere); null when
+   * time moves something on the chart. */
   stillKey(width, height) {
     const frame = `${width}x${height} ${this.note}`;
     if (this.latestT === null) return `empty ${frame}`;

@@ -9,8 +9,9 @@
 // - "Scene off" unloads it (about:blank): no WebGL, no websocket, no scene traffic at all,
 //   for machines too weak to draw it in software;
 // - where this browser draws WebGL in software (no GPU: SwiftShader, llvmpipe), the scene is
-//   drawn at half resolution (viser's `fixedDpr` URL setting): a frame of the 880 × 731
-//   scene took 160–230 ms of software rendering and read-back, 57 ms at half resolution.
+//   drawn at 0.5 device pixels per CSS pixel (viser's `fixedDpr` URL setting: half the
+//   resolution of an ordinary screen, whatever this one's): a frame of the 880 × 731 scene
+//   took 160–230 ms of software rendering and read-back, 57 ms at half resolution.
 
 const STORAGE_KEY = "p3dx.scene";
 const SOFTWARE_RENDERERS = /swiftshader|llvmpipe|softpipe|software|basic render driver/i;

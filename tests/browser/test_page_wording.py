@@ -135,13 +135,27 @@ def test_a_still_chart_is_drawn_once_until_something_moves(fresh: Page) -> None:
         seen.flatAgain = draws();
         chart.push(t + 0.04, [0, 0.1]);
         seen.moved = draws();
-        chart.advanceTo(t + 1, "no data for 1.0 s");
+        t += 0.04;
+        while (t < 25) { t += 0.02; chart.push(t, [0, 0.1]); }
+        seen.flatAgainAfterMoving = draws();
+        t += 0.02;
+        chart.push(t, [0, 0.1]);
+        seen.stillAfterMoving = draws();
+        chart.advanceTo(t, "held");                         // a note, time unmoved
         seen.note = draws();
+        chart.advanceTo(t, "held");
+        seen.sameNote = draws();
+        canvas.style.width = "320px";                       // the page's layout changed
+        chart.advanceTo(t, "held");
+        seen.resized = draws();
+        chart.advanceTo(t + 1, "no data for 1.0 s");        // the line end comes into view
+        seen.lineEndInView = draws();
         canvas.remove();
         return seen;
     }""")
     assert seen == {"start": 1, "leftEndInView": 1, "flatFirst": 1, "flatAgain": 0,
-                    "moved": 1, "note": 1}
+                    "moved": 1, "flatAgainAfterMoving": 1, "stillAfterMoving": 0,
+                    "note": 1, "sameNote": 0, "resized": 1, "lineEndInView": 1}
 
 
 def test_a_fresh_page_shows_the_history_newest_first(browser: Browser, server: Server) -> None:

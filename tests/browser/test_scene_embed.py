@@ -64,6 +64,16 @@ def test_scene_off_is_remembered_and_a_hidden_tab_stops_the_scene(page: Page,
 def test_without_a_gpu_the_scene_is_drawn_at_half_resolution(page: Page, server: Server) -> None:
     """Headless Chromium here draws WebGL in software (SwiftShader): the page asks viser for
     half resolution, and viser's canvas has half as many pixels each way as it shows."""
+    renderer = page.evaluate("""() => {
+        const gl = document.createElement("canvas").getContext("webgl");
+        if (!gl) return null;
+        const info = gl.getExtension("WEBGL_debug_renderer_info");
+        return String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    }""")
+    if renderer is None:
+        pytest.fail("this Chromium has no WebGL at all (no software fallback): the scene "
+                    "cannot draw here, so there is nothing to draw at half resolution")
+    assert "swiftshader" in renderer.lower(), f"expected software WebGL here, got {renderer!r}"
     wait_until(lambda: "fixedDpr=0.5" in str(frame_state(page)["src"]), 20, "the light scene")
     assert page.get_by_test_id("viser-frame").get_attribute("data-light") == "true"
     assert "half resolution" in str(page.get_by_test_id("scene-toggle").get_attribute("title"))
