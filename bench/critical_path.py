@@ -144,9 +144,11 @@ def run(quick: bool = False) -> list[Row]:
     measured: dict[Any, list[float]] = {c: [] for c in configs}
     lost = dict.fromkeys(configs, 0)
     stalls = dict.fromkeys(configs, 0)
+    interval = sys.getswitchinterval()
     for _ in range(rounds):
         for config in configs:
             with outputs(config) as r:
+                interval = sys.getswitchinterval()  # the server's, while it runs
                 stats = r.app.state.controller.link.stats
                 before = stats.stalls
                 found, missing = latencies(r, count)
@@ -159,7 +161,7 @@ def run(quick: bool = False) -> list[Row]:
         Row("teleop → wire p99 from server receipt, all outputs off", off99, "ms",
             f"n={len(measured[False])}, {lost[False]} never sent within 2 s, link stalls "
             f"{stalls[False]}; poll {POLL_HZ:g} Hz; board in its own process; GIL switch "
-            f"interval {sys.getswitchinterval() * 1e3:g} ms"),
+            f"interval {interval * 1e3:g} ms"),
         Row("teleop → wire p99 from server receipt, all outputs on", on99, "ms",
             f"n={len(measured[True])}, {lost[True]} never sent within 2 s, link stalls "
             f"{stalls[True]}; scene + 1 scene client, recording, 1 Foxglove client, "

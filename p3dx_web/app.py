@@ -150,7 +150,9 @@ def _not_allowed(methods: list[str]) -> Any:
 
 async def _start(app: FastAPI, settings: Settings, stack: contextlib.AsyncExitStack) -> None:
     """Start emulator (demo), link, controller, viser; register their stops in reverse."""
-    sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(min(interval, SWITCH_INTERVAL))
+    stack.callback(sys.setswitchinterval, interval)
     url = settings.serial
     profile_path = settings.profile or (DEMO_PROFILE_PATH if settings.demo else None)
     profile = load_requests(profile_path) if profile_path else []
