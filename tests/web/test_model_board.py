@@ -47,8 +47,10 @@ def next_event(socket: Any, kind: str, limit: int = 2000) -> dict[str, Any]:
 def test_a_watchdog_emergency_after_a_link_cut_is_latched_by_the_server(
         board: EmulatorHandle) -> None:
     """Seen 3: after a cut the watchdog's Emergency was shown unlatched, with no event; the
-    user button then put the board back in Run at the old setpoint and teleop could drive."""
-    with running_client(server_settings(board)) as client, \
+    user button then put the board back in Run at the old setpoint and teleop could drive.
+    The command holds for 10 s: with the default 0.5 s a loaded machine can let it lapse
+    before the cut, and the server's own zero then reaches the board first (nothing held)."""
+    with running_client(server_settings(board, command_timeout=10.0)) as client, \
             client.websocket_connect("ws://127.0.0.1:8000/ws/teleop") as teleop:
         to_run(client)
         assert client.post("/api/velocity", json={"linear": 0.3, "angular": 0}).status_code == 200

@@ -48,6 +48,15 @@ def next_of_type(socket: ClientConnection, kind: str, timeout: float = 5.0) -> d
             return message
 
 
+def received_for(socket: ClientConnection, seconds: float) -> list[dict[str, Any]]:
+    """Every message the socket gets in the next `seconds`."""
+    messages = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        messages.append(json.loads(socket.recv(timeout=2)))
+    return messages
+
+
 def to_run(base_url: str) -> None:
     assert httpx.post(base_url + "/api/mode", json={"mode": "run"}).status_code == 200
 
@@ -55,10 +64,7 @@ def to_run(base_url: str) -> None:
 def test_odometry_arrives_at_about_the_poll_rate(base_url: str) -> None:
     to_run(base_url)
     with ws(base_url, "/ws/odometry") as first, ws(base_url, "/ws/odometry") as second:
-        messages = []
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            messages.append(json.loads(first.recv(timeout=2)))
+        messages = received_for(first, 1.0)
         other = json.loads(second.recv(timeout=2))
     # poll_hz is 50: a loaded machine may lose some, but far fewer than half.
     assert 25 <= len(messages) <= 60
@@ -73,10 +79,7 @@ def test_odometry_arrives_at_about_the_poll_rate(base_url: str) -> None:
 def test_max_hz_thins_one_clients_odometry_and_no_other(base_url: str) -> None:
     to_run(base_url)
     with ws(base_url, "/ws/odometry?max_hz=2") as thin, ws(base_url, "/ws/odometry") as full:
-        thin_seqs = []
-        end = time.monotonic() + 3.0
-        while time.monotonic() < end:
-            thin_seqs.append(json.loads(thin.recv(timeout=2))["seq"])
+        thin_seqs = [message["seq"] for message in received_for(thin, 3.0)]
         full_seqs = []
         while True:  # what the full client got meanwhile, without waiting for more
             try:
