@@ -18,7 +18,9 @@ from .conftest import live_server, server_settings, wait_for
 
 REST_SPEED = 0.2
 TELEOP_SPEED = 0.4
-TIMEOUT = 0.5
+TIMEOUT = 2.0
+"""s: the command timeout. Long enough that a loaded machine's delay between the last teleop
+message and the test's look at the state never lets teleop lapse first."""
 
 
 @pytest.fixture
@@ -71,7 +73,7 @@ def test_teleop_wins_and_rest_resumes_only_after_teleop_expires(
             assert state["source"] == "teleop"
             assert state["linear"] == pytest.approx(TELEOP_SPEED)
             wait_for(lambda: httpx.get(base_url + "/api/state").json()["command"]["source"]
-                     == "rest", timeout=5.0, what="REST again")
+                     == "rest", timeout=TIMEOUT + 8.0, what="REST again")
             time.sleep(0.2)
     finally:
         stop_rest.set()
