@@ -114,8 +114,7 @@ class Calibration:
         if measure == "truth" and self.truth_source is None:
             raise CalibrationRefused('"measure": "truth" needs the demo (there is no ground '
                                      'truth on a real robot): use "operator"')
-        self.runner._refuse_if_unsafe()
-        self._refuse_if_stalled()
+        self._refuse_to_drive()
         self.kind, self.measure, self.side, self.runs = kind, measure, side, runs
         self.geometry = self.host_geometry()
         self.result, self.reason = None, None
@@ -136,8 +135,7 @@ class Calibration:
         """Start the next run (the robot is on its start mark), or repeat the failed one."""
         if self.step not in (Step.READY, Step.RUN_FAILED):
             raise CalibrationRefused(f"nothing to start: the procedure is {self.step.value}")
-        self.runner._refuse_if_unsafe()
-        self._refuse_if_stalled()
+        self._refuse_to_drive()
         self._drive_next()
 
     def abandon(self, reason: str = "abandoned by the operator") -> bool:
@@ -216,7 +214,10 @@ class Calibration:
 
     # ---- internals ----
 
-    def _refuse_if_stalled(self) -> None:
+    def _refuse_to_drive(self) -> None:
+        """The safety model's one rule, as for /api/velocity; then a stalled link, whose lost
+        answers would spoil the run's measurement."""
+        self.controller.refuse_unless_free()
         if self.controller.link.stats.stalled:
             raise CalibrationRefused("the board has stopped answering (the link is stalled): "
                                      "wait until it answers again")

@@ -97,7 +97,7 @@ class MotionRunner:
 
     def start(self, motion: Motion) -> str:
         """Run motion now (replacing a running one); its id. CommandRefused/LinkClosed if unsafe."""
-        self._refuse_if_unsafe()
+        self.controller.refuse_unless_free()
         previous = self.id
         if self.motion is not None and self.motion.running:
             self.motion.end(MotionState.CANCELLED, "replaced by a new motion")
@@ -165,10 +165,6 @@ class MotionRunner:
         self._end(MotionState.CANCELLED, "server stopping")
 
     # ---- internals ----
-
-    def _refuse_if_unsafe(self) -> None:
-        """The safety model's one rule, as for /api/velocity (CommandRefused, LinkClosed)."""
-        self.controller.refuse_unless_free()
 
     def _check(self) -> bool:
         """End the running motion if driving is no longer safe; True if it may go on."""
