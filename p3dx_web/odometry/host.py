@@ -84,12 +84,7 @@ class HostOdometry:
         the board's pose and the sequence number as the latest status message left them."""
         with self._lock:
             reckoner = self.reckoner
-            theta = reckoner.theta
-            _, _, qz, qw = yaw_quaternion(theta)
-            pose = {"x": reckoner.x, "y": reckoner.y, "theta": theta,
-                    "theta_unwrapped": reckoner.theta_unwrapped,
-                    "orientation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw},
-                    "covariance": reckoner.pose_covariance()}
+            pose = pose_message(reckoner)
             gaps, resets = reckoner.gaps, self.resets
         last = None if latest is None else float(latest["stamp"])
         return {
@@ -147,20 +142,25 @@ class HostOdometry:
             return Pose(self.reckoner.x, self.reckoner.y, self.reckoner.theta)
 
 
+def pose_message(reckoner: DeadReckoner) -> dict[str, Any]:
+    """The host's pose as the odometry message carries it (fresh or held)."""
+    theta = reckoner.theta
+    _, _, qz, qw = yaw_quaternion(theta)
+    return {"x": reckoner.x, "y": reckoner.y, "theta": theta,
+            "theta_unwrapped": reckoner.theta_unwrapped,
+            "orientation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw},
+            "covariance": reckoner.pose_covariance()}
+
+
 def odometry_message(reckoner: DeadReckoner, status: Response, stamp: float,
                      seq: int) -> dict[str, Any]:
     """The API's odometry message (REP-103): the host's pose and twist, the board's beside."""
-    theta = reckoner.theta
-    _, _, qz, qw = yaw_quaternion(theta)
     return {
         "stamp": stamp,
         "seq": seq,
         "frame_id": "odom",
         "child_frame_id": "base_link",
-        "pose": {"x": reckoner.x, "y": reckoner.y, "theta": theta,
-                 "theta_unwrapped": reckoner.theta_unwrapped,
-                 "orientation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw},
-                 "covariance": reckoner.pose_covariance()},
+        "pose": pose_message(reckoner),
         "twist": {"linear": reckoner.linear, "angular": reckoner.angular,
                   "covariance": reckoner.twist_covariance()},
         "firmware": {"x": status.position_x, "y": status.position_y,
