@@ -244,7 +244,7 @@ class DeadReckoner:
         raw_left, raw_right = answer.ticks_left, answer.ticks_right
         half = self._half_period
         if link_up:
-            period = clock = 0.0
+            period = 0.0
             left, right = float(raw_left), float(raw_right)  # no rate known: robot at rest
             self._prev_rates = None
         else:
@@ -263,9 +263,8 @@ class DeadReckoner:
                                  else self._hal_lag + HAL_LAG_SMOOTHING * (lag - self._hal_lag))
             # the ticks cover delta_millis plus what the stalls took from it
             period = hal + max(0.0, self._hal_lag or 0.0)
-            clock = period
             if half > 0.0:
-                rate_left, rate_right = raw_left / (clock + half), raw_right / (clock + half)
+                rate_left, rate_right = raw_left / (period + half), raw_right / (period + half)
                 previous = self._prev_rates if not lost else None
                 if previous is not None:
                     rate_left = 0.5 * (rate_left + previous[0])
@@ -289,7 +288,7 @@ class DeadReckoner:
                    (var_left + var_right) * 0.25, (var_left + var_right) / (b * b),
                    (var_right - var_left) / (2.0 * b))
         if period > 0.0:
-            self._prev_rates = (left / clock, right / clock)
+            self._prev_rates = (left / period, right / period)
             self.linear = (d_left + d_right) * 0.5 / period
             self.angular = (d_right - d_left) / (b * period)
             self._twist_inputs = (var_left, var_right, left, right, period)
