@@ -321,9 +321,7 @@ class FramedPort:
             if self.stats.uart_errors != uart_errors:
                 self.stats.self_realigns += 1
                 if self._heal_steps:
-                    self._repeats.log(logging.INFO, "realign", "realigned the board's receive "
-                                      "window with %d filler bytes",
-                                      self.stats.last_realign_fillers)
+                    self._log_realigned()
                 else:
                     self._repeats.log(logging.INFO, "self", "the board realigned its receive "
                                       "window by itself (Error_UART_Crc, then a type-0 "
@@ -400,9 +398,7 @@ class FramedPort:
             first = self.port.read(max(1, self.port.in_waiting))
             if first:
                 self._finish_answer(first)
-                self._repeats.log(logging.INFO, "realign", "realigned the board's receive "
-                                  "window with %d filler bytes",
-                                  self.stats.last_realign_fillers)
+                self._log_realigned()
                 return True
         return False
 
@@ -413,6 +409,10 @@ class FramedPort:
                 return
         self._repeats.log(logging.WARNING, "realign-failed", "%d filler bytes drew no answer: "
                           "the board may be silent", MAX_FILLERS)
+
+    def _log_realigned(self) -> None:
+        self._repeats.log(logging.INFO, "realign", "realigned the board's receive window with "
+                          "%d filler bytes", self.stats.last_realign_fillers)
 
     def _finish_answer(self, data: bytes) -> None:
         """Read the rest of the answer a filler drew (nothing may be sent before it is in),
