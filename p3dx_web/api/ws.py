@@ -321,6 +321,9 @@ class TeleopHub:
     def broadcast(self, board: BoardState | None = None) -> None:
         """Queue a fresh state message for every client."""
         self.controller.driver = self.seat.driver
+        if not self.outboxes:
+            return
+        board = board or self.controller.board_state()  # one snapshot for every client
         for client, outbox in self.outboxes.items():
             outbox.put_nowait(self.state_for(client, board))
 
