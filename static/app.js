@@ -338,13 +338,13 @@ function render() {
   const socketsUp = state.teleopOpen && state.odometryOpen;
   const banner = $("connection-banner");
   setHidden(banner, socketsUp && state.robotConnected);
-  banner.textContent = !socketsUp
+  setText(banner, !socketsUp
     ? "Disconnected — reconnecting…"
-    : "Robot link down — the server is reconnecting to the robot…";
+    : "Robot link down — the server is reconnecting to the robot…");
   const emergencyBanner = $("emergency-banner");
   setHidden(emergencyBanner, !state.emergency);
-  emergencyBanner.textContent =
-    `EMERGENCY STOP latched${emergencySourceSuffix()} — press Release to continue`;
+  setText(emergencyBanner,
+    `EMERGENCY STOP latched${emergencySourceSuffix()} — press Release to continue`);
   $("estop").classList.toggle("latched", state.emergency);
   $("estop").querySelector(".estop-main").textContent = state.emergency ? "STOPPED" : "E-STOP";
   $("estop-release").disabled = !state.emergency;
@@ -378,10 +378,8 @@ function render() {
   setHidden($("mode-hint"), $("mode-hint").textContent === "");
   const warnings = $("board-warnings");
   const warningText = (state.warnings ?? []).join(" · ");
-  if (warnings.textContent !== warningText) {  // touch the DOM only on a change
-    setText(warnings, warningText);
-    setHidden(warnings, warningText === "");
-  }
+  setText(warnings, warningText);
+  setHidden(warnings, warningText === "");
   setText($("speed-value"), `${Number(speedSlider.value).toFixed(2)} m/s`);
 
   renderLink();
@@ -416,10 +414,8 @@ function renderLink() {
     const silent = link.connected && link.answering === false;
     const answering = $("link-answering");
     const text = silent ? (link.stalled ? "The board went silent (stalled)" : "The board is not answering") : "";
-    if (answering.textContent !== text) {
-      setText(answering, text);
-      setHidden(answering, text === "");
-    }
+    setText(answering, text);
+    setHidden(answering, text === "");
   }
 }
 
