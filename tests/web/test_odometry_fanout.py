@@ -68,3 +68,20 @@ def test_only_a_send_stuck_longer_than_the_timeout_is_cancelled() -> None:
         never.cancel()
 
     asyncio.run(scenario())
+
+
+def test_a_thinned_feed_sends_its_held_message_unless_it_leaves_first() -> None:
+    async def scenario() -> list[list[int]]:
+        fanout = OdometryFanout()
+        staying, leaving, stopped = (fanout.subscribe(10.0) for _ in range(3))
+        for seq in (1, 2, 3):  # within one 0.1 s period: 1 goes, 3 is held, 2 is gone
+            fanout.on_event(odometry(seq))
+        fanout.unsubscribe(leaving)
+        await asyncio.sleep(0.3)
+        fanout.stop()  # after the period: what `stopped` held already went out
+        return [[json.loads(text)["seq"] for text in feed.backlog]
+                for feed in (staying, leaving, stopped)]
+
+    staying, leaving, stopped = asyncio.run(scenario())
+    assert staying == [1, 3] and stopped == [1, 3]
+    assert leaving == [1]  # nothing it held reaches a client that left

@@ -140,11 +140,16 @@ def test_max_hz_from_a_tenth_to_a_thousand_is_taken(base_url: str, rate: str) ->
 
 @pytest.mark.parametrize("rate", ["0", "0.05", "-5", "abc", "nan", "inf", "1001", "9" * 200])
 def test_a_bad_max_hz_is_refused_with_a_reason(base_url: str, rate: str) -> None:
-    with ws(base_url, f"/ws/odometry?max_hz={rate}") as socket, \
-            pytest.raises(ConnectionClosed) as closed:
-        socket.recv(timeout=5)
+    to_run(base_url)
+    with ws(base_url, "/ws/odometry") as other:
+        with ws(base_url, f"/ws/odometry?max_hz={rate}") as socket, \
+                pytest.raises(ConnectionClosed) as closed:
+            socket.recv(timeout=5)
+        # the refusal changed nothing for a client already there: its stream goes on
+        seqs = [message["seq"] for message in received_for(other, 0.5)]
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
     assert "max_hz" in closed.value.rcvd.reason
+    assert len(seqs) >= 2 and seqs == sorted(seqs)
 
 
 def test_teleop_first_drives_second_watches_and_takes_over(base_url: str) -> None:
